@@ -1,0 +1,84 @@
+//! Finds the line of a key in block-style YAML, so that errors found after parsing (a
+//! range with min > max, an unknown object name) can still name the line. serde_yaml
+//! reports positions only for errors it finds itself.
+
+/// One step of a path into a YAML document.
+#[derive(Debug, Clone, Copy)]
+pub(crate) enum Step<'a> {
+    Key(&'a str),
+    Index(usize),
+}
+
+/// The 1-based line where `path` is written, or the line of its deepest prefix that is
+/// found; `None` if not even the first step is found.
+pub(crate) fn line_of(text: &str, path: &[Step<'_>]) -> Option<usize> {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut start = 0usize;
+    let mut parent_indent: isize = -1;
+    let mut found: Option<usize> = None;
+    for step in path {
+        let mut hit = None;
+        let mut n_items = 0usize;
+        let mut item_indent: Option<usize> = None;
+        for (idx, raw) in lines.iter().enumerate().skip(start) {
+            let content = raw.trim_start();
+            if content.is_empty() || content.starts_with('#') {
+                continue;
+            }
+            let indent = raw.len() - content.len();
+            if idx > start && (indent as isize) <= parent_indent {
+                break;
+            }
+            match step {
+                Step::Key(key) => {
+                    let body = content.strip_prefix("- ").unwrap_or(content);
+                    let body_indent = indent + (content.len() - body.len());
+                    if body.strip_prefix(key).is_some_and(|rest| rest.starts_with(':')) && (body_indent as isize) > parent_indent {
+                        hit = Some((idx, body_indent));
+                        break;
+                    }
+                }
+                Step::Index(wanted) => {
+                    if content.starts_with("- ") || content == "-" {
+                        let level = *item_indent.get_or_insert(indent);
+                        if indent == level {
+                            if n_items == *wanted {
+                                hit = Some((idx, indent));
+                                break;
+                            }
+                            n_items += 1;
+                        }
+                    }
+                }
+            }
+        }
+        match hit {
+            Some((idx, indent)) => {
+                found = Some(idx + 1);
+                // A list item's keys sit two columns right of its dash.
+                parent_indent = match step {
+                    Step::Index(_) => indent as isize + 1,
+                    Step::Key(_) => indent as isize,
+                };
+                start = idx;
+            }
+            None => break,
+        }
+    }
+    found
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const DOC: &str = "id: a\naugmentation:\n  count: 3\n  objects:\n    cube:\n      x: [0, 1]\n      y: [1, 0]\nparameters:\n  - name: object\n    type: cube\n  - name: target\n    type: cube\n";
+
+    #[test]
+    fn finds_nested_keys_and_list_items() {
+        assert_eq!(line_of(DOC, &[Step::Key("augmentation"), Step::Key("objects"), Step::Key("cube"), Step::Key("y")]), Some(7));
+        assert_eq!(line_of(DOC, &[Step::Key("parameters"), Step::Index(1), Step::Key("type")]), Some(12));
+        assert_eq!(line_of(DOC, &[Step::Key("id")]), Some(1));
+        assert_eq!(line_of(DOC, &[Step::Key("nothing")]), None);
+    }
+}

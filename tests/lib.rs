@@ -1,0 +1,1 @@
+//! Shared helpers live in the test binary; this crate exists to hold `tests/`.
