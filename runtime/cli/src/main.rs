@@ -1,1 +1,71 @@
-fn main(){}
+//! `drom`: the DROM command line.
+//!
+//! ```text
+//! drom skills                  list and validate skill folders
+//! drom augment [--skill ID]    DMP-augment demos into the dataset cache
+//! drom plot --skill ID         PNG of a skill's demos and augmented trajectories
+//! ```
+//! Every command takes `--skills DIR` and `--robots DIR` and honours `DROM_HOME`.
+
+mod augment;
+mod load;
+mod plot;
+mod skills;
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Parser)]
+#[command(
+    name = "drom",
+    version,
+    about = "Learn manipulation skills from a few demonstrations and run them from plain language"
+)]
+struct Cli {
+    /// Folder of skill folders.
+    #[arg(long, global = true, default_value = "skills", env = "DROM_SKILLS")]
+    skills: PathBuf,
+    /// Folder of robot folders (`<id>/robot.yaml`).
+    #[arg(long, global = true, default_value = "robots", env = "DROM_ROBOTS")]
+    robots: PathBuf,
+    /// Print machine-readable JSON instead of text.
+    #[arg(long, global = true)]
+    json: bool,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// List the skills and validate their folders; exits non-zero if any folder is invalid.
+    Skills,
+    /// Augment every skill's demos into a cached training dataset (unchanged skills are reused).
+    Augment(augment::Args),
+    /// Write a PNG of a skill's demos and a sample of its augmented trajectories.
+    Plot(plot::Args),
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("DROM_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Skills => skills::run(&cli),
+        Command::Augment(args) => augment::run(&cli, args),
+        Command::Plot(args) => plot::run(&cli, args),
+    };
+    match result {
+        Ok(code) => code,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -15,12 +15,20 @@ pub struct Location {
 impl Location {
     /// A location that names only a file or folder.
     pub fn file(path: impl Into<PathBuf>) -> Location {
-        Location { path: path.into(), line: None, field: None }
+        Location {
+            path: path.into(),
+            line: None,
+            field: None,
+        }
     }
 
     /// A location with a line and a field.
     pub fn at(path: impl Into<PathBuf>, line: Option<usize>, field: impl Into<String>) -> Location {
-        Location { path: path.into(), line, field: Some(field.into()) }
+        Location {
+            path: path.into(),
+            line,
+            field: Some(field.into()),
+        }
     }
 }
 
@@ -74,11 +82,23 @@ pub enum Error {
 
 impl Error {
     pub(crate) fn io(path: &Path, action: &'static str, source: std::io::Error) -> Error {
-        Error::Io { path: path.to_path_buf(), action, source }
+        Error::Io {
+            path: path.to_path_buf(),
+            action,
+            source,
+        }
     }
 
-    pub(crate) fn invalid(location: Location, expected: impl Into<String>, found: impl Into<String>) -> Error {
-        Error::Invalid { location, expected: expected.into(), found: found.into() }
+    pub(crate) fn invalid(
+        location: Location,
+        expected: impl Into<String>,
+        found: impl Into<String>,
+    ) -> Error {
+        Error::Invalid {
+            location,
+            expected: expected.into(),
+            found: found.into(),
+        }
     }
 
     /// Where the problem is.

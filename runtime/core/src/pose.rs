@@ -13,7 +13,10 @@ pub struct Pose {
 impl Pose {
     /// The identity pose.
     pub fn identity() -> Pose {
-        Pose { position: Vector3::zeros(), orientation: UnitQuaternion::identity() }
+        Pose {
+            position: Vector3::zeros(),
+            orientation: UnitQuaternion::identity(),
+        }
     }
 
     /// A pose from a position and a quaternion given as `[qx, qy, qz, qw]` (normalised here).
@@ -41,7 +44,10 @@ impl Pose {
 
     /// This pose moved by `delta` metres in its parent frame.
     pub fn translated(&self, delta: [f64; 3]) -> Pose {
-        Pose { position: self.position + Vector3::from(delta), orientation: self.orientation }
+        Pose {
+            position: self.position + Vector3::from(delta),
+            orientation: self.orientation,
+        }
     }
 
     /// `self ∘ other`: `other` expressed in the frame `self` is expressed in.
@@ -69,7 +75,10 @@ impl Pose {
     }
 
     fn from_isometry(iso: &Isometry3<f64>) -> Pose {
-        Pose { position: iso.translation.vector, orientation: iso.rotation }
+        Pose {
+            position: iso.translation.vector,
+            orientation: iso.rotation,
+        }
     }
 }
 
@@ -91,7 +100,12 @@ impl ObjectPose {
 
     /// `[x, y, z, yaw]`, the layout of one context token.
     pub fn to_array(&self) -> [f64; 4] {
-        [self.position[0], self.position[1], self.position[2], self.yaw_rad]
+        [
+            self.position[0],
+            self.position[1],
+            self.position[2],
+            self.yaw_rad,
+        ]
     }
 }
 

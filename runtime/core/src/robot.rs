@@ -91,7 +91,11 @@ pub fn load_robots(dir: &Path) -> RobotSet {
             return set;
         }
     };
-    let mut folders: Vec<PathBuf> = entries.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.is_dir()).collect();
+    let mut folders: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.is_dir())
+        .collect();
     folders.sort();
     for folder in folders {
         match load_robot(&folder.join("robot.yaml")) {
@@ -108,15 +112,29 @@ pub fn load_robot(path: &Path) -> Result<RobotSpec, Error> {
     let file: RobotFile = crate::skill::parse_yaml(path, &text)?;
     let workspace = check_box(path, &text, &[Step::Key("workspace")], &file.workspace)?;
     let rpy = file.home.rpy_deg.map(f64::to_radians);
-    Ok(RobotSpec { id: file.id, description: file.description, workspace, home: Pose::from_xyz_rpy(file.home.position, rpy), path: path.to_path_buf() })
+    Ok(RobotSpec {
+        id: file.id,
+        description: file.description,
+        workspace,
+        home: Pose::from_xyz_rpy(file.home.position, rpy),
+        path: path.to_path_buf(),
+    })
 }
 
-pub(crate) fn check_box(path: &Path, text: &str, at: &[Step<'_>], file: &BoxFile) -> Result<Aabb, Error> {
+pub(crate) fn check_box(
+    path: &Path,
+    text: &str,
+    at: &[Step<'_>],
+    file: &BoxFile,
+) -> Result<Aabb, Error> {
     let axes = [("x", file.x), ("y", file.y), ("z", file.z)];
     for (name, [lo, hi]) in axes {
         crate::skill::check_range(path, text, at, name, [lo, hi])?;
     }
-    Ok(Aabb { min: [file.x[0], file.y[0], file.z[0]], max: [file.x[1], file.y[1], file.z[1]] })
+    Ok(Aabb {
+        min: [file.x[0], file.y[0], file.z[0]],
+        max: [file.x[1], file.y[1], file.z[1]],
+    })
 }
 
 pub(crate) fn field_location(path: &Path, text: &str, at: &[Step<'_>], field: &str) -> Location {
@@ -129,5 +147,9 @@ pub(crate) fn field_location(path: &Path, text: &str, at: &[Step<'_>], field: &s
             Step::Index(i) => format!("[{i}]"),
         })
         .collect();
-    Location::at(path, line_of(text, &steps), dotted.join(".").replace(".[", "["))
+    Location::at(
+        path,
+        line_of(text, &steps),
+        dotted.join(".").replace(".[", "["),
+    )
 }

@@ -21,7 +21,7 @@ pub struct SkillId(pub String);
 
 impl fmt::Display for SkillId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        f.write_str(&self.0)
+        f.pad(&self.0)
     }
 }
 
@@ -109,6 +109,19 @@ pub struct StartSettings {
     pub jitter_rad: f64,
     /// If set, start positions are drawn from this box instead of around the demo's start.
     pub region: Option<crate::robot::Aabb>,
+    /// The frame the demo's start is kept in: `Base`, or `Anchor` for skills that begin
+    /// where the object is (opening a drawer starts at its handle, wherever it is).
+    pub frame: StartFrame,
+}
+
+/// The frame a skill's start pose moves with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StartFrame {
+    /// The start stays where it was demonstrated (plus jitter).
+    Base,
+    /// The start moves with the anchor object (plus jitter).
+    Anchor,
 }
 
 /// Augmentation settings.
@@ -175,7 +188,9 @@ pub struct SkillSpec {
 impl SkillSpec {
     /// The skill's parameters (the objects a caller names).
     pub fn parameters(&self) -> impl Iterator<Item = &ObjectSlot> {
-        self.objects.iter().filter(|slot| slot.role == SlotRole::Parameter)
+        self.objects
+            .iter()
+            .filter(|slot| slot.role == SlotRole::Parameter)
     }
 }
 
@@ -260,14 +275,23 @@ pub fn load_skills(dir: &Path, robots: &RobotSet) -> SkillSet {
     let entries = match std::fs::read_dir(dir) {
         Ok(entries) => entries,
         Err(e) => {
-            set.errors.push(SkillLoadError { folder: dir.to_path_buf(), error: Error::io(dir, "cannot list skills", e) });
+            set.errors.push(SkillLoadError {
+                folder: dir.to_path_buf(),
+                error: Error::io(dir, "cannot list skills", e),
+            });
             return set;
         }
     };
-    let mut folders: Vec<PathBuf> = entries.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.is_dir()).collect();
+    let mut folders: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.is_dir())
+        .collect();
     folders.sort();
     for folder in folders {
-        let hidden = folder.file_name().is_some_and(|n| n.to_string_lossy().starts_with('.'));
+        let hidden = folder
+            .file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with('.'));
         if hidden {
             continue;
         }
@@ -283,22 +307,37 @@ pub fn load_skills(dir: &Path, robots: &RobotSet) -> SkillSet {
 /// Loads one skill folder.
 pub fn load_skill(folder: &Path, robots: &RobotSet) -> Result<Skill, Error> {
     let yaml_path = folder.join("skill.yaml");
-    let text = std::fs::read_to_string(&yaml_path).map_err(|e| Error::io(&yaml_path, "cannot read", e))?;
+    let text =
+        std::fs::read_to_string(&yaml_path).map_err(|e| Error::io(&yaml_path, "cannot read", e))?;
     let file: SkillFile = parse_yaml(&yaml_path, &text)?;
     let spec = validate_spec(folder, &yaml_path, &text, file, robots)?;
     let demos = load_demos(folder, &spec)?;
     let utterances = load_utterances(&folder.join("utterances.txt"))?;
     let content_hash = crate::hash::hash_dir(folder)?;
-    Ok(Skill { spec, demos, utterances, folder: folder.to_path_buf(), content_hash })
+    Ok(Skill {
+        spec,
+        demos,
+        utterances,
+        folder: folder.to_path_buf(),
+        content_hash,
+    })
 }
 
 /// Reads `utterances.txt`: one request per line; blank lines and `#` comments skipped.
 pub fn load_utterances(path: &Path) -> Result<Vec<String>, Error> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "cannot read", e))?;
-    let utterances: Vec<String> =
-        text.lines().map(str::trim).filter(|line| !line.is_empty() && !line.starts_with('#')).map(str::to_owned).collect();
+    let utterances: Vec<String> = text
+        .lines()
+        .map(str::trim)
+        .filter(|line| !line.is_empty() && !line.starts_with('#'))
+        .map(str::to_owned)
+        .collect();
     if utterances.is_empty() {
-        return Err(Error::invalid(Location::file(path), "at least one utterance (one request per line)", "none"));
+        return Err(Error::invalid(
+            Location::file(path),
+            "at least one utterance (one request per line)",
+            "none",
+        ));
     }
     Ok(utterances)
 }
@@ -349,7 +388,14 @@ struct DmpFile {
 
 impl Default for DmpFile {
     fn default() -> Self {
-        DmpFile { n_basis: 200, alpha_y: 25.0, beta_y: None, basis_spacing: BasisSpacing::Time, dt_s: 0.001, min_scaling_span_m: 0.02 }
+        DmpFile {
+            n_basis: 200,
+            alpha_y: 25.0,
+            beta_y: None,
+            basis_spacing: BasisSpacing::Time,
+            dt_s: 0.001,
+            min_scaling_span_m: 0.02,
+        }
     }
 }
 
@@ -364,7 +410,12 @@ struct AugmentationFile {
 
 impl Default for AugmentationFile {
     fn default() -> Self {
-        AugmentationFile { count: 300, objects: BTreeMap::new(), start: StartFile::default(), max_attempts: 50 }
+        AugmentationFile {
+            count: 300,
+            objects: BTreeMap::new(),
+            start: StartFile::default(),
+            max_attempts: 50,
+        }
     }
 }
 
@@ -385,11 +436,17 @@ struct StartFile {
     jitter_m: f64,
     jitter_deg: f64,
     region: Option<BoxFile>,
+    frame: StartFrame,
 }
 
 impl Default for StartFile {
     fn default() -> Self {
-        StartFile { jitter_m: 0.02, jitter_deg: 5.0, region: None }
+        StartFile {
+            jitter_m: 0.02,
+            jitter_deg: 5.0,
+            region: None,
+            frame: StartFrame::Base,
+        }
     }
 }
 
@@ -429,13 +486,26 @@ pub(crate) fn parse_yaml<T: DeserializeOwned>(path: &Path, text: &str) -> Result
         let message = e.to_string();
         // serde_yaml prefixes the key path ("augmentation.count: invalid type ..."); keep
         // it as the field and drop the trailing position it appends.
-        let message = message.split(" at line ").next().unwrap_or(&message).to_string();
+        let message = message
+            .split(" at line ")
+            .next()
+            .unwrap_or(&message)
+            .to_string();
         let (field, what) = match message.split_once(": ") {
-            Some((field, what)) if !field.contains(' ') => (Some(field.to_string()), what.to_string()),
+            Some((field, what)) if !field.contains(' ') => {
+                (Some(field.to_string()), what.to_string())
+            }
             _ => (None, message.clone()),
         };
         let field = field.or_else(|| unknown_field_name(&message));
-        Error::Parse { location: Location { path: path.to_path_buf(), line, field }, message: what }
+        Error::Parse {
+            location: Location {
+                path: path.to_path_buf(),
+                line,
+                field,
+            },
+            message: what,
+        }
     })
 }
 
@@ -444,42 +514,89 @@ fn unknown_field_name(message: &str) -> Option<String> {
     Some(rest.split('`').next()?.to_string())
 }
 
-pub(crate) fn check_range(path: &Path, text: &str, at: &[Step<'_>], name: &str, [lo, hi]: [f64; 2]) -> Result<(), Error> {
+pub(crate) fn check_range(
+    path: &Path,
+    text: &str,
+    at: &[Step<'_>],
+    name: &str,
+    [lo, hi]: [f64; 2],
+) -> Result<(), Error> {
     if !lo.is_finite() || !hi.is_finite() || lo > hi {
-        return Err(Error::invalid(field_location(path, text, at, name), "[min, max] with min <= max", format!("[{lo}, {hi}]")));
+        return Err(Error::invalid(
+            field_location(path, text, at, name),
+            "[min, max] with min <= max",
+            format!("[{lo}, {hi}]"),
+        ));
     }
     Ok(())
 }
 
-fn check_positive(location: impl FnOnce() -> Location, value: f64, expected: &str) -> Result<(), Error> {
+fn check_positive(
+    location: impl FnOnce() -> Location,
+    value: f64,
+    expected: &str,
+) -> Result<(), Error> {
     if !value.is_finite() || value <= 0.0 {
         return Err(Error::invalid(location(), expected, value.to_string()));
     }
     Ok(())
 }
 
-fn validate_spec(folder: &Path, path: &Path, text: &str, file: SkillFile, robots: &RobotSet) -> Result<SkillSpec, Error> {
+fn validate_spec(
+    folder: &Path,
+    path: &Path,
+    text: &str,
+    file: SkillFile,
+    robots: &RobotSet,
+) -> Result<SkillSpec, Error> {
     let at = |field: &str| field_location(path, text, &[], field);
-    let folder_name = folder.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let folder_name = folder
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     if file.id != folder_name {
-        return Err(Error::invalid(at("id"), format!("the folder name `{folder_name}`"), format!("`{}`", file.id)));
+        return Err(Error::invalid(
+            at("id"),
+            format!("the folder name `{folder_name}`"),
+            format!("`{}`", file.id),
+        ));
     }
     if robots.get(&file.robot).is_none() {
         let known: Vec<&str> = robots.robots.iter().map(|r| r.id.as_str()).collect();
-        return Err(Error::invalid(at("robot"), format!("one of the robots in robots/ ({})", known.join(", ")), format!("`{}`", file.robot)));
+        return Err(Error::invalid(
+            at("robot"),
+            format!("one of the robots in robots/ ({})", known.join(", ")),
+            format!("`{}`", file.robot),
+        ));
     }
     if file.description.trim().is_empty() {
-        return Err(Error::invalid(at("description"), "a sentence describing the skill", "an empty string"));
+        return Err(Error::invalid(
+            at("description"),
+            "a sentence describing the skill",
+            "an empty string",
+        ));
     }
 
     let mut objects = Vec::new();
-    for (role, key, slots) in [(SlotRole::Parameter, "parameters", &file.parameters), (SlotRole::Fixture, "fixtures", &file.fixtures)] {
+    for (role, key, slots) in [
+        (SlotRole::Parameter, "parameters", &file.parameters),
+        (SlotRole::Fixture, "fixtures", &file.fixtures),
+    ] {
         for (idx, slot) in slots.iter().enumerate() {
             if objects.iter().any(|o: &ObjectSlot| o.name == slot.name) || slot.name == "base" {
-                let location = field_location(path, text, &[Step::Key(key), Step::Index(idx)], "name");
-                return Err(Error::invalid(location, "a unique object name other than `base`", format!("`{}`", slot.name)));
+                let location =
+                    field_location(path, text, &[Step::Key(key), Step::Index(idx)], "name");
+                return Err(Error::invalid(
+                    location,
+                    "a unique object name other than `base`",
+                    format!("`{}`", slot.name),
+                ));
             }
-            objects.push(ObjectSlot { name: slot.name.clone(), kind: slot.kind.clone(), role });
+            objects.push(ObjectSlot {
+                name: slot.name.clone(),
+                kind: slot.kind.clone(),
+                role,
+            });
         }
     }
     let frame_of = |field: &str, name: &str| -> Result<Frame, Error> {
@@ -489,57 +606,137 @@ fn validate_spec(folder: &Path, path: &Path, text: &str, file: SkillFile, robots
         match objects.iter().position(|o| o.name == name) {
             Some(idx) => Ok(Frame::Object(idx)),
             None => {
-                let names: Vec<&str> = std::iter::once("base").chain(objects.iter().map(|o| o.name.as_str())).collect();
-                Err(Error::invalid(at(field), format!("`base` or a declared object ({})", names.join(", ")), format!("`{name}`")))
+                let names: Vec<&str> = std::iter::once("base")
+                    .chain(objects.iter().map(|o| o.name.as_str()))
+                    .collect();
+                Err(Error::invalid(
+                    at(field),
+                    format!("`base` or a declared object ({})", names.join(", ")),
+                    format!("`{name}`"),
+                ))
             }
         }
     };
     let demo_frame = frame_of("demo_frame", file.demo_frame.as_deref().unwrap_or("base"))?;
-    let default_anchor = if objects.is_empty() { "base" } else { objects[0].name.as_str() };
+    let default_anchor = if objects.is_empty() {
+        "base"
+    } else {
+        objects[0].name.as_str()
+    };
     let anchor = frame_of("anchor", file.anchor.as_deref().unwrap_or(default_anchor))?;
 
     let dmp_at = |field: &str| field_location(path, text, &[Step::Key("dmp")], field);
     let d = &file.dmp;
     if d.n_basis < 2 {
-        return Err(Error::invalid(dmp_at("n_basis"), "at least 2 basis functions", d.n_basis.to_string()));
+        return Err(Error::invalid(
+            dmp_at("n_basis"),
+            "at least 2 basis functions",
+            d.n_basis.to_string(),
+        ));
     }
     check_positive(|| dmp_at("alpha_y"), d.alpha_y, "a positive gain")?;
     let beta_y = d.beta_y.unwrap_or(d.alpha_y / 4.0);
     check_positive(|| dmp_at("beta_y"), beta_y, "a positive gain")?;
-    check_positive(|| dmp_at("dt_s"), d.dt_s, "a positive integration step in seconds")?;
+    check_positive(
+        || dmp_at("dt_s"),
+        d.dt_s,
+        "a positive integration step in seconds",
+    )?;
     if d.dt_s > 0.05 {
-        return Err(Error::invalid(dmp_at("dt_s"), "an integration step of at most 0.05 s", d.dt_s.to_string()));
+        return Err(Error::invalid(
+            dmp_at("dt_s"),
+            "an integration step of at most 0.05 s",
+            d.dt_s.to_string(),
+        ));
     }
-    check_positive(|| dmp_at("min_scaling_span_m"), d.min_scaling_span_m, "a positive span in metres")?;
-    let dmp = DmpSettings { n_basis: d.n_basis, alpha_y: d.alpha_y, beta_y, basis_spacing: d.basis_spacing, dt_s: d.dt_s, min_scaling_span_m: d.min_scaling_span_m };
+    check_positive(
+        || dmp_at("min_scaling_span_m"),
+        d.min_scaling_span_m,
+        "a positive span in metres",
+    )?;
+    let dmp = DmpSettings {
+        n_basis: d.n_basis,
+        alpha_y: d.alpha_y,
+        beta_y,
+        basis_spacing: d.basis_spacing,
+        dt_s: d.dt_s,
+        min_scaling_span_m: d.min_scaling_span_m,
+    };
 
     let aug = &file.augmentation;
     let aug_at = |field: &str| field_location(path, text, &[Step::Key("augmentation")], field);
     if aug.count == 0 {
-        return Err(Error::invalid(aug_at("count"), "a positive number of trajectories", "0"));
+        return Err(Error::invalid(
+            aug_at("count"),
+            "a positive number of trajectories",
+            "0",
+        ));
     }
     if aug.max_attempts == 0 {
-        return Err(Error::invalid(aug_at("max_attempts"), "a positive number of draws", "0"));
+        return Err(Error::invalid(
+            aug_at("max_attempts"),
+            "a positive number of draws",
+            "0",
+        ));
     }
     let ranges_at = [Step::Key("augmentation"), Step::Key("objects")];
     let skill_ranges = resolve_ranges(path, text, &ranges_at, &aug.objects, &objects)?;
     let start_at = [Step::Key("augmentation"), Step::Key("start")];
     if !(aug.start.jitter_m.is_finite() && aug.start.jitter_m >= 0.0) {
-        return Err(Error::invalid(field_location(path, text, &start_at, "jitter_m"), "a jitter of 0 m or more", aug.start.jitter_m.to_string()));
+        return Err(Error::invalid(
+            field_location(path, text, &start_at, "jitter_m"),
+            "a jitter of 0 m or more",
+            aug.start.jitter_m.to_string(),
+        ));
     }
     if !(aug.start.jitter_deg.is_finite() && aug.start.jitter_deg >= 0.0) {
-        return Err(Error::invalid(field_location(path, text, &start_at, "jitter_deg"), "a jitter of 0° or more", aug.start.jitter_deg.to_string()));
+        return Err(Error::invalid(
+            field_location(path, text, &start_at, "jitter_deg"),
+            "a jitter of 0° or more",
+            aug.start.jitter_deg.to_string(),
+        ));
+    }
+    if aug.start.frame == StartFrame::Anchor
+        && (anchor == Frame::Base || aug.start.region.is_some())
+    {
+        let found = if anchor == Frame::Base {
+            "a skill anchored to `base`"
+        } else {
+            "a start `region` as well"
+        };
+        return Err(Error::invalid(
+            field_location(path, text, &start_at, "frame"),
+            "`anchor` only with an object anchor and no start `region`",
+            found,
+        ));
     }
     let region = match &aug.start.region {
-        Some(region) => Some(check_box(path, text, &[Step::Key("augmentation"), Step::Key("start"), Step::Key("region")], region)?),
+        Some(region) => Some(check_box(
+            path,
+            text,
+            &[
+                Step::Key("augmentation"),
+                Step::Key("start"),
+                Step::Key("region"),
+            ],
+            region,
+        )?),
         None => None,
     };
     // Slots without a skill-wide range must get one from every demo; checked per demo.
-    let ranges = objects.iter().map(|slot| skill_ranges.get(&slot.name).copied()).collect();
+    let ranges = objects
+        .iter()
+        .map(|slot| skill_ranges.get(&slot.name).copied())
+        .collect();
     let augmentation = AugmentationSettings {
         count: aug.count,
         ranges,
-        start: StartSettings { jitter_m: aug.start.jitter_m, jitter_rad: aug.start.jitter_deg.to_radians(), region },
+        start: StartSettings {
+            jitter_m: aug.start.jitter_m,
+            jitter_rad: aug.start.jitter_deg.to_radians(),
+            region,
+            frame: aug.start.frame,
+        },
         max_attempts: aug.max_attempts,
     };
     let spec = SkillSpec {
@@ -556,20 +753,39 @@ fn validate_spec(folder: &Path, path: &Path, text: &str, file: SkillFile, robots
     Ok(spec)
 }
 
-fn resolve_ranges(path: &Path, text: &str, at: &[Step<'_>], ranges: &BTreeMap<String, RangeFile>, objects: &[ObjectSlot]) -> Result<BTreeMap<String, PoseRange>, Error> {
+fn resolve_ranges(
+    path: &Path,
+    text: &str,
+    at: &[Step<'_>],
+    ranges: &BTreeMap<String, RangeFile>,
+    objects: &[ObjectSlot],
+) -> Result<BTreeMap<String, PoseRange>, Error> {
     let mut out = BTreeMap::new();
     for (name, range) in ranges {
         if !objects.iter().any(|o| &o.name == name) {
             let names: Vec<&str> = objects.iter().map(|o| o.name.as_str()).collect();
-            return Err(Error::invalid(field_location(path, text, at, name), format!("a declared object ({})", names.join(", ")), format!("`{name}`")));
+            return Err(Error::invalid(
+                field_location(path, text, at, name),
+                format!("a declared object ({})", names.join(", ")),
+                format!("`{name}`"),
+            ));
         }
         let mut here = at.to_vec();
         here.push(Step::Key(name));
-        for (axis, value) in [("x", range.x), ("y", range.y), ("z", range.z), ("yaw_deg", range.yaw_deg)] {
+        for (axis, value) in [
+            ("x", range.x),
+            ("y", range.y),
+            ("z", range.z),
+            ("yaw_deg", range.yaw_deg),
+        ] {
             check_range(path, text, &here, axis, value)?;
         }
         if let Some(symmetry) = range.symmetry_deg {
-            check_positive(|| field_location(path, text, &here, "symmetry_deg"), symmetry, "a positive angle in degrees")?;
+            check_positive(
+                || field_location(path, text, &here, "symmetry_deg"),
+                symmetry,
+                "a positive angle in degrees",
+            )?;
         }
         out.insert(
             name.clone(),
@@ -587,21 +803,34 @@ fn resolve_ranges(path: &Path, text: &str, at: &[Step<'_>], ranges: &BTreeMap<St
 
 fn load_demos(folder: &Path, spec: &SkillSpec) -> Result<Vec<Demo>, Error> {
     let demo_dir = folder.join("demos");
-    let entries = std::fs::read_dir(&demo_dir).map_err(|e| Error::io(&demo_dir, "cannot list demos", e))?;
-    let mut csvs: Vec<PathBuf> = entries.filter_map(|e| e.ok()).map(|e| e.path()).filter(|p| p.extension().is_some_and(|x| x == "csv")).collect();
+    let entries =
+        std::fs::read_dir(&demo_dir).map_err(|e| Error::io(&demo_dir, "cannot list demos", e))?;
+    let mut csvs: Vec<PathBuf> = entries
+        .filter_map(|e| e.ok())
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+        .collect();
     csvs.sort();
     if csvs.is_empty() {
-        return Err(Error::invalid(Location::file(&demo_dir), "at least one demonstration (demos/*.csv)", "none"));
+        return Err(Error::invalid(
+            Location::file(&demo_dir),
+            "at least one demonstration (demos/*.csv)",
+            "none",
+        ));
     }
     csvs.iter().map(|csv| load_demo(csv, spec)).collect()
 }
 
 /// Loads one demo CSV and its sidecar `<name>.yaml`, expressing it in the base frame.
 pub fn load_demo(csv_path: &Path, spec: &SkillSpec) -> Result<Demo, Error> {
-    let name = csv_path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+    let name = csv_path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let sidecar_path = csv_path.with_extension("yaml");
     let (sidecar, sidecar_text) = if sidecar_path.exists() {
-        let text = std::fs::read_to_string(&sidecar_path).map_err(|e| Error::io(&sidecar_path, "cannot read", e))?;
+        let text = std::fs::read_to_string(&sidecar_path)
+            .map_err(|e| Error::io(&sidecar_path, "cannot read", e))?;
         (parse_yaml::<DemoSidecarFile>(&sidecar_path, &text)?, text)
     } else if spec.objects.is_empty() {
         (DemoSidecarFile::default(), String::new())
@@ -609,7 +838,10 @@ pub fn load_demo(csv_path: &Path, spec: &SkillSpec) -> Result<Demo, Error> {
         let names: Vec<&str> = spec.objects.iter().map(|o| o.name.as_str()).collect();
         return Err(Error::invalid(
             Location::file(&sidecar_path),
-            format!("a sidecar recording the poses of {} at recording time", names.join(", ")),
+            format!(
+                "a sidecar recording the poses of {} at recording time",
+                names.join(", ")
+            ),
             "no such file",
         ));
     };
@@ -621,22 +853,59 @@ pub fn load_demo(csv_path: &Path, spec: &SkillSpec) -> Result<Demo, Error> {
             Some(p) => {
                 let values = [p.x, p.y, p.z, p.yaw_deg];
                 if values.iter().any(|v| !v.is_finite()) {
-                    let location = field_location(&sidecar_path, &sidecar_text, &[Step::Key("objects")], &slot.name);
-                    return Err(Error::invalid(location, "finite numbers", format!("{values:?}")));
+                    let location = field_location(
+                        &sidecar_path,
+                        &sidecar_text,
+                        &[Step::Key("objects")],
+                        &slot.name,
+                    );
+                    return Err(Error::invalid(
+                        location,
+                        "finite numbers",
+                        format!("{values:?}"),
+                    ));
                 }
-                objects.push(ObjectPose { position: [p.x, p.y, p.z], yaw_rad: p.yaw_deg.to_radians() });
+                objects.push(ObjectPose {
+                    position: [p.x, p.y, p.z],
+                    yaw_rad: p.yaw_deg.to_radians(),
+                });
             }
             None => {
-                let location = Location::at(&sidecar_path, line_of(&sidecar_text, &[Step::Key("objects")]), format!("objects.{}", slot.name));
-                return Err(Error::invalid(location, format!("the recorded pose of `{}` ({{x, y, z, yaw_deg}})", slot.name), "nothing"));
+                let location = Location::at(
+                    &sidecar_path,
+                    line_of(&sidecar_text, &[Step::Key("objects")]),
+                    format!("objects.{}", slot.name),
+                );
+                return Err(Error::invalid(
+                    location,
+                    format!(
+                        "the recorded pose of `{}` ({{x, y, z, yaw_deg}})",
+                        slot.name
+                    ),
+                    "nothing",
+                ));
             }
         }
     }
-    if let Some(extra) = sidecar.objects.keys().find(|k| !spec.objects.iter().any(|o| &o.name == *k)) {
+    if let Some(extra) = sidecar
+        .objects
+        .keys()
+        .find(|k| !spec.objects.iter().any(|o| &o.name == *k))
+    {
         let location = field_location(&sidecar_path, &sidecar_text, &[Step::Key("objects")], extra);
-        return Err(Error::invalid(location, "an object the skill declares", format!("`{extra}`")));
+        return Err(Error::invalid(
+            location,
+            "an object the skill declares",
+            format!("`{extra}`"),
+        ));
     }
-    let demo_ranges = resolve_ranges(&sidecar_path, &sidecar_text, &[Step::Key("ranges")], &sidecar.ranges, &spec.objects)?;
+    let demo_ranges = resolve_ranges(
+        &sidecar_path,
+        &sidecar_text,
+        &[Step::Key("ranges")],
+        &sidecar.ranges,
+        &spec.objects,
+    )?;
     let mut ranges = Vec::with_capacity(spec.objects.len());
     for (slot, skill_range) in spec.objects.iter().zip(&spec.augmentation.ranges) {
         match demo_ranges.get(&slot.name).copied().or(*skill_range) {
@@ -644,7 +913,10 @@ pub fn load_demo(csv_path: &Path, spec: &SkillSpec) -> Result<Demo, Error> {
             None => {
                 return Err(Error::invalid(
                     Location::at(&sidecar_path, None, format!("ranges.{}", slot.name)),
-                    format!("a pose range for `{}` here or in skill.yaml `augmentation.objects`", slot.name),
+                    format!(
+                        "a pose range for `{}` here or in skill.yaml `augmentation.objects`",
+                        slot.name
+                    ),
                     "none",
                 ));
             }
@@ -659,14 +931,37 @@ pub fn load_demo(csv_path: &Path, spec: &SkillSpec) -> Result<Demo, Error> {
     for sample in &mut samples {
         sample.pose = frame_pose.compose(&sample.pose);
     }
-    let duration = samples.last().map(|s| s.t_s - samples[0].t_s).unwrap_or(0.0);
+    let duration = samples
+        .last()
+        .map(|s| s.t_s - samples[0].t_s)
+        .unwrap_or(0.0);
     for (idx, &via) in sidecar.via_s.iter().enumerate() {
         if !(via.is_finite() && via > 0.0 && via < duration) {
-            let location = field_location(&sidecar_path, &sidecar_text, &[Step::Key("via_s")], &format!("[{idx}]")).clone();
-            return Err(Error::invalid(Location { line: line_of(&sidecar_text, &[Step::Key("via_s")]), ..location }, format!("a time inside the demo (0, {duration:.3}) s"), via.to_string()));
+            let location = field_location(
+                &sidecar_path,
+                &sidecar_text,
+                &[Step::Key("via_s")],
+                &format!("[{idx}]"),
+            )
+            .clone();
+            return Err(Error::invalid(
+                Location {
+                    line: line_of(&sidecar_text, &[Step::Key("via_s")]),
+                    ..location
+                },
+                format!("a time inside the demo (0, {duration:.3}) s"),
+                via.to_string(),
+            ));
         }
     }
-    Ok(Demo { name, path: csv_path.to_path_buf(), samples, objects, via_s: sidecar.via_s, ranges })
+    Ok(Demo {
+        name,
+        path: csv_path.to_path_buf(),
+        samples,
+        objects,
+        via_s: sidecar.via_s,
+        ranges,
+    })
 }
 
 /// Reads a demo CSV (`t,px,py,pz,qx,qy,qz,qw,g`). Quaternions are made sign-continuous
@@ -679,9 +974,18 @@ pub fn read_demo_csv(path: &Path) -> Result<Vec<DemoSample>, Error> {
         .comment(Some(b'#'))
         .from_path(path)
         .map_err(|e| csv_error(path, e))?;
-    let header: Vec<String> = reader.headers().map_err(|e| csv_error(path, e))?.iter().map(str::to_owned).collect();
+    let header: Vec<String> = reader
+        .headers()
+        .map_err(|e| csv_error(path, e))?
+        .iter()
+        .map(str::to_owned)
+        .collect();
     if header != CSV_HEADER {
-        return Err(Error::invalid(Location::at(path, Some(1), "header"), CSV_HEADER.join(","), header.join(",")));
+        return Err(Error::invalid(
+            Location::at(path, Some(1), "header"),
+            CSV_HEADER.join(","),
+            header.join(","),
+        ));
     }
     let mut samples: Vec<DemoSample> = Vec::new();
     let mut previous_q: Option<[f64; 4]> = None;
@@ -691,16 +995,30 @@ pub fn read_demo_csv(path: &Path) -> Result<Vec<DemoSample>, Error> {
         let mut values = [0.0f64; 9];
         for (idx, column) in CSV_HEADER.iter().enumerate() {
             let cell = record.get(idx).unwrap_or("");
-            let value: f64 = cell.parse().map_err(|_| Error::invalid(Location::at(path, line, *column), "a number", format!("`{cell}`")))?;
+            let value: f64 = cell.parse().map_err(|_| {
+                Error::invalid(
+                    Location::at(path, line, *column),
+                    "a number",
+                    format!("`{cell}`"),
+                )
+            })?;
             if !value.is_finite() {
-                return Err(Error::invalid(Location::at(path, line, *column), "a finite number", format!("`{cell}`")));
+                return Err(Error::invalid(
+                    Location::at(path, line, *column),
+                    "a finite number",
+                    format!("`{cell}`"),
+                ));
             }
             values[idx] = value;
         }
         let mut q = [values[4], values[5], values[6], values[7]];
         let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
         if (norm - 1.0).abs() > DEMO_UNIT_TOLERANCE {
-            return Err(Error::invalid(Location::at(path, line, "qx,qy,qz,qw"), "a unit quaternion", format!("norm {norm:.6}")));
+            return Err(Error::invalid(
+                Location::at(path, line, "qx,qy,qz,qw"),
+                "a unit quaternion",
+                format!("norm {norm:.6}"),
+            ));
         }
         if let Some(p) = previous_q
             && p.iter().zip(&q).map(|(a, b)| a * b).sum::<f64>() < 0.0
@@ -710,17 +1028,33 @@ pub fn read_demo_csv(path: &Path) -> Result<Vec<DemoSample>, Error> {
         previous_q = Some(q);
         let gripper = values[8];
         if !(-1.0..=1.0).contains(&gripper) {
-            return Err(Error::invalid(Location::at(path, line, "g"), "a gripper command in [-1, 1]", gripper.to_string()));
+            return Err(Error::invalid(
+                Location::at(path, line, "g"),
+                "a gripper command in [-1, 1]",
+                gripper.to_string(),
+            ));
         }
         if let Some(last) = samples.last()
             && values[0] <= last.t_s
         {
-            return Err(Error::invalid(Location::at(path, line, "t"), format!("a time after {}", last.t_s), values[0].to_string()));
+            return Err(Error::invalid(
+                Location::at(path, line, "t"),
+                format!("a time after {}", last.t_s),
+                values[0].to_string(),
+            ));
         }
-        samples.push(DemoSample { t_s: values[0], pose: Pose::from_xyz_quat([values[1], values[2], values[3]], q), gripper });
+        samples.push(DemoSample {
+            t_s: values[0],
+            pose: Pose::from_xyz_quat([values[1], values[2], values[3]], q),
+            gripper,
+        });
     }
     if samples.len() < MIN_DEMO_ROWS {
-        return Err(Error::invalid(Location::file(path), format!("at least {MIN_DEMO_ROWS} rows"), format!("{} rows", samples.len())));
+        return Err(Error::invalid(
+            Location::file(path),
+            format!("at least {MIN_DEMO_ROWS} rows"),
+            format!("{} rows", samples.len()),
+        ));
     }
     let t0 = samples[0].t_s;
     for sample in &mut samples {
@@ -731,5 +1065,12 @@ pub fn read_demo_csv(path: &Path) -> Result<Vec<DemoSample>, Error> {
 
 fn csv_error(path: &Path, error: csv::Error) -> Error {
     let line = error.position().map(|p| p.line() as usize);
-    Error::Parse { location: Location { path: path.to_path_buf(), line, field: None }, message: error.to_string().to_lowercase() }
+    Error::Parse {
+        location: Location {
+            path: path.to_path_buf(),
+            line,
+            field: None,
+        },
+        message: error.to_string().to_lowercase(),
+    }
 }

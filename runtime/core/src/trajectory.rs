@@ -103,7 +103,10 @@ impl Trajectory {
             }
             let gripper = waypoint.gripper();
             if !(-1.0..=1.0).contains(&gripper) {
-                return Err(TrajectoryDefect::BadGripper { index, value: gripper });
+                return Err(TrajectoryDefect::BadGripper {
+                    index,
+                    value: gripper,
+                });
             }
             previous = Some(q);
         }
@@ -175,14 +178,35 @@ mod tests {
         let id = [0.0, 0.0, 0.0, 1.0];
         check(vec![waypoint(id, -1.0), waypoint(id, 1.0)], Ok(()));
         check(vec![], Err(TrajectoryDefect::Empty));
-        check(vec![waypoint(id, -1.0), waypoint([0.0, 0.0, 0.0, f64::NAN], 1.0)], Err(TrajectoryDefect::NonFinite { index: 1 }));
-        check(vec![waypoint([0.0, 0.0, 0.0, 0.0], 1.0)], Err(TrajectoryDefect::NonUnitQuaternion { index: 0, norm: 0.0 }));
-        check(vec![waypoint(id, 1.0), waypoint([0.0, 0.0, 0.0, -1.0], 1.0)], Err(TrajectoryDefect::SignFlip { index: 1 }));
-        check(vec![waypoint(id, 2.0)], Err(TrajectoryDefect::BadGripper { index: 0, value: 2.0 }));
+        check(
+            vec![waypoint(id, -1.0), waypoint([0.0, 0.0, 0.0, f64::NAN], 1.0)],
+            Err(TrajectoryDefect::NonFinite { index: 1 }),
+        );
+        check(
+            vec![waypoint([0.0, 0.0, 0.0, 0.0], 1.0)],
+            Err(TrajectoryDefect::NonUnitQuaternion {
+                index: 0,
+                norm: 0.0,
+            }),
+        );
+        check(
+            vec![waypoint(id, 1.0), waypoint([0.0, 0.0, 0.0, -1.0], 1.0)],
+            Err(TrajectoryDefect::SignFlip { index: 1 }),
+        );
+        check(
+            vec![waypoint(id, 2.0)],
+            Err(TrajectoryDefect::BadGripper {
+                index: 0,
+                value: 2.0,
+            }),
+        );
     }
 
     #[test]
     fn gripper_pattern_collapses_repeats() {
-        assert_eq!(gripper_pattern([-1.0, -1.0, 1.0, 1.0, -1.0]), vec![-1, 1, -1]);
+        assert_eq!(
+            gripper_pattern([-1.0, -1.0, 1.0, 1.0, -1.0]),
+            vec![-1, 1, -1]
+        );
     }
 }

@@ -33,7 +33,11 @@ pub(crate) fn line_of(text: &str, path: &[Step<'_>]) -> Option<usize> {
                 Step::Key(key) => {
                     let body = content.strip_prefix("- ").unwrap_or(content);
                     let body_indent = indent + (content.len() - body.len());
-                    if body.strip_prefix(key).is_some_and(|rest| rest.starts_with(':')) && (body_indent as isize) > parent_indent {
+                    if body
+                        .strip_prefix(key)
+                        .is_some_and(|rest| rest.starts_with(':'))
+                        && (body_indent as isize) > parent_indent
+                    {
                         hit = Some((idx, body_indent));
                         break;
                     }
@@ -76,8 +80,25 @@ mod tests {
 
     #[test]
     fn finds_nested_keys_and_list_items() {
-        assert_eq!(line_of(DOC, &[Step::Key("augmentation"), Step::Key("objects"), Step::Key("cube"), Step::Key("y")]), Some(7));
-        assert_eq!(line_of(DOC, &[Step::Key("parameters"), Step::Index(1), Step::Key("type")]), Some(12));
+        assert_eq!(
+            line_of(
+                DOC,
+                &[
+                    Step::Key("augmentation"),
+                    Step::Key("objects"),
+                    Step::Key("cube"),
+                    Step::Key("y")
+                ]
+            ),
+            Some(7)
+        );
+        assert_eq!(
+            line_of(
+                DOC,
+                &[Step::Key("parameters"), Step::Index(1), Step::Key("type")]
+            ),
+            Some(12)
+        );
         assert_eq!(line_of(DOC, &[Step::Key("id")]), Some(1));
         assert_eq!(line_of(DOC, &[Step::Key("nothing")]), None);
     }

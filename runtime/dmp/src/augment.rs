@@ -3,7 +3,7 @@
 use std::time::{Duration, Instant};
 
 use drom_core::robot::Aabb;
-use drom_core::skill::{Frame, PoseRange, Skill, SkillId, StartSettings};
+use drom_core::skill::{Frame, PoseRange, Skill, SkillId, StartFrame, StartSettings};
 use drom_core::{ObjectPose, Pose, Trajectory, Waypoint};
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
@@ -85,13 +85,18 @@ fn splitmix64(mut z: u64) -> u64 {
 
 /// Generates `skill.spec.augmentation.count` trajectories, shared equally among the demos
 /// (the first demos take the remainder), each inside `workspace`.
-pub fn augment_skill(skill: &Skill, workspace: &Aabb, options: &AugmentOptions) -> Result<SkillSamples, DmpError> {
+pub fn augment_skill(
+    skill: &Skill,
+    workspace: &Aabb,
+    options: &AugmentOptions,
+) -> Result<SkillSamples, DmpError> {
     let started = Instant::now();
     let model = fit_skill(skill)?;
     let spec = &skill.spec;
     let count = spec.augmentation.count;
     let n_demos = model.demos.len();
-    let results: Vec<Result<(Trajectory, Vec<ObjectPose>, usize, Rejections), DmpError>> = (0..count)
+    let results: Vec<Result<(Trajectory, Vec<ObjectPose>, usize, Rejections), DmpError>> = (0
+        ..count)
         .into_par_iter()
         .map(|index| {
             let demo_idx = index * n_demos / count;
@@ -100,13 +105,32 @@ pub fn augment_skill(skill: &Skill, workspace: &Aabb, options: &AugmentOptions) 
             let mut rejections = Rejections::default();
             let mut last_reason = String::new();
             for _ in 0..spec.augmentation.max_attempts {
-                let objects: Vec<ObjectPose> = demo.ranges.iter().map(|range| draw_object(&mut rng, range)).collect();
+                let objects: Vec<ObjectPose> = demo
+                    .ranges
+                    .iter()
+                    .map(|range| draw_object(&mut rng, range))
+                    .collect();
                 let anchor = match spec.anchor {
                     Frame::Base => Pose::identity(),
-                    Frame::Object(idx) => symmetric_anchor(&objects[idx], &demo.recorded_objects[idx], demo.ranges[idx].symmetry_rad),
+                    Frame::Object(idx) => symmetric_anchor(
+                        &objects[idx],
+                        &demo.recorded_objects[idx],
+                        demo.ranges[idx].symmetry_rad,
+                    ),
                 };
-                let start = draw_start(&mut rng, &demo.start, &spec.augmentation.start);
-                match check(demo, &demo.generate(&start, &anchor), workspace, options.horizon) {
+                let demo_start = match spec.augmentation.start.frame {
+                    StartFrame::Base => demo.start,
+                    StartFrame::Anchor => {
+                        anchor.compose(&demo.anchor_at_recording.inverse().compose(&demo.start))
+                    }
+                };
+                let start = draw_start(&mut rng, &demo_start, &spec.augmentation.start);
+                match check(
+                    demo,
+                    &demo.generate(&start, &anchor),
+                    workspace,
+                    options.horizon,
+                ) {
                     Ok(trajectory) => return Ok((trajectory, objects, demo_idx, rejections)),
                     Err(reason) => {
                         last_reason = reason.describe();
@@ -114,10 +138,22 @@ pub fn augment_skill(skill: &Skill, workspace: &Aabb, options: &AugmentOptions) 
                     }
                 }
             }
-            Err(DmpError::Exhausted { skill: spec.id.0.clone(), demo: demo.name.clone(), attempts: spec.augmentation.max_attempts, last_reason })
+            Err(DmpError::Exhausted {
+                skill: spec.id.0.clone(),
+                demo: demo.name.clone(),
+                attempts: spec.augmentation.max_attempts,
+                last_reason,
+            })
         })
         .collect();
-    let mut out = SkillSamples { skill: spec.id.clone(), trajectories: Vec::with_capacity(count), contexts: Vec::with_capacity(count), demo_index: Vec::with_capacity(count), rejections: Rejections::default(), elapsed: Duration::ZERO };
+    let mut out = SkillSamples {
+        skill: spec.id.clone(),
+        trajectories: Vec::with_capacity(count),
+        contexts: Vec::with_capacity(count),
+        demo_index: Vec::with_capacity(count),
+        rejections: Rejections::default(),
+        elapsed: Duration::ZERO,
+    };
     for result in results {
         let (trajectory, objects, demo_idx, rejections) = result?;
         out.trajectories.push(trajectory);
@@ -141,7 +177,10 @@ impl Rejection {
         match self {
             Rejection::NonFinite => "a value was not finite".into(),
             Rejection::Quaternion(why) => why.clone(),
-            Rejection::Workspace(p) => format!("the TCP left the workspace at [{:.3}, {:.3}, {:.3}]", p[0], p[1], p[2]),
+            Rejection::Workspace(p) => format!(
+                "the TCP left the workspace at [{:.3}, {:.3}, {:.3}]",
+                p[0], p[1], p[2]
+            ),
             Rejection::Gripper(want, got) => format!("gripper pattern {got:?} instead of {want:?}"),
         }
     }
@@ -156,7 +195,12 @@ impl Rejection {
     }
 }
 
-fn check(demo: &DemoModel, timed: &[(f64, Waypoint)], workspace: &Aabb, horizon: usize) -> Result<Trajectory, Rejection> {
+fn check(
+    demo: &DemoModel,
+    timed: &[(f64, Waypoint)],
+    workspace: &Aabb,
+    horizon: usize,
+) -> Result<Trajectory, Rejection> {
     for (_, waypoint) in timed {
         if waypoint.0.iter().any(|v| !v.is_finite()) {
             return Err(Rejection::NonFinite);
@@ -166,7 +210,8 @@ fn check(demo: &DemoModel, timed: &[(f64, Waypoint)], workspace: &Aabb, horizon:
             return Err(Rejection::Workspace(p));
         }
     }
-    let trajectory = Trajectory::new(resample(timed, horizon)).map_err(|e| Rejection::Quaternion(e.to_string()))?;
+    let trajectory = Trajectory::new(resample(timed, horizon))
+        .map_err(|e| Rejection::Quaternion(e.to_string()))?;
     let pattern = trajectory.gripper_pattern();
     if pattern != demo.gripper_pattern {
         return Err(Rejection::Gripper(demo.gripper_pattern.clone(), pattern));
@@ -175,12 +220,23 @@ fn check(demo: &DemoModel, timed: &[(f64, Waypoint)], workspace: &Aabb, horizon:
 }
 
 fn uniform(rng: &mut ChaCha8Rng, [lo, hi]: [f64; 2]) -> f64 {
-    if hi > lo { rng.random_range(lo..=hi) } else { lo }
+    if hi > lo {
+        rng.random_range(lo..=hi)
+    } else {
+        lo
+    }
 }
 
 fn draw_object(rng: &mut ChaCha8Rng, range: &PoseRange) -> ObjectPose {
-    let position = [uniform(rng, range.x), uniform(rng, range.y), uniform(rng, range.z)];
-    ObjectPose { position, yaw_rad: uniform(rng, range.yaw_rad) }
+    let position = [
+        uniform(rng, range.x),
+        uniform(rng, range.y),
+        uniform(rng, range.z),
+    ];
+    ObjectPose {
+        position,
+        yaw_rad: uniform(rng, range.yaw_rad),
+    }
 }
 
 /// The anchor frame for an object at `now`: for a symmetric object, the equivalent yaw
@@ -191,19 +247,36 @@ fn symmetric_anchor(now: &ObjectPose, recorded: &ObjectPose, symmetry_rad: Optio
         let k = ((recorded.yaw_rad - yaw) / step).round();
         yaw += k * step;
     }
-    ObjectPose { position: now.position, yaw_rad: yaw }.to_pose()
+    ObjectPose {
+        position: now.position,
+        yaw_rad: yaw,
+    }
+    .to_pose()
 }
 
 fn draw_start(rng: &mut ChaCha8Rng, demo_start: &Pose, settings: &StartSettings) -> Pose {
     let position = match &settings.region {
-        Some(region) => Vector3::new(uniform(rng, [region.min[0], region.max[0]]), uniform(rng, [region.min[1], region.max[1]]), uniform(rng, [region.min[2], region.max[2]])),
+        Some(region) => Vector3::new(
+            uniform(rng, [region.min[0], region.max[0]]),
+            uniform(rng, [region.min[1], region.max[1]]),
+            uniform(rng, [region.min[2], region.max[2]]),
+        ),
         None => {
             let j = settings.jitter_m;
-            demo_start.position + Vector3::new(uniform(rng, [-j, j]), uniform(rng, [-j, j]), uniform(rng, [-j, j]))
+            demo_start.position
+                + Vector3::new(
+                    uniform(rng, [-j, j]),
+                    uniform(rng, [-j, j]),
+                    uniform(rng, [-j, j]),
+                )
         }
     };
     let axis = loop {
-        let v = Vector3::new(uniform(rng, [-1.0, 1.0]), uniform(rng, [-1.0, 1.0]), uniform(rng, [-1.0, 1.0]));
+        let v = Vector3::new(
+            uniform(rng, [-1.0, 1.0]),
+            uniform(rng, [-1.0, 1.0]),
+            uniform(rng, [-1.0, 1.0]),
+        );
         let norm = v.norm();
         if norm > 1e-3 && norm <= 1.0 {
             break v / norm;
@@ -211,5 +284,8 @@ fn draw_start(rng: &mut ChaCha8Rng, demo_start: &Pose, settings: &StartSettings)
     };
     let angle = uniform(rng, [0.0, settings.jitter_rad]);
     let orientation = UnitQuaternion::from_scaled_axis(axis * angle) * demo_start.orientation;
-    Pose { position, orientation }
+    Pose {
+        position,
+        orientation,
+    }
 }

@@ -27,7 +27,10 @@ impl Basis {
                 }
             })
             .collect();
-        let mut widths: Vec<f64> = centers.windows(2).map(|w| 1.0 / (w[0] - w[1]).powi(2)).collect();
+        let mut widths: Vec<f64> = centers
+            .windows(2)
+            .map(|w| 1.0 / (w[0] - w[1]).powi(2))
+            .collect();
         let last_width = widths.last().copied().unwrap_or(1.0);
         widths.push(last_width);
         Basis { centers, widths }
@@ -67,7 +70,11 @@ impl Basis {
                 sum[d] += psi * weights[i][d];
             }
         });
-        if total > 1e-300 { sum.map(|s| s / total) } else { [0.0; D] }
+        if total > 1e-300 {
+            sum.map(|s| s / total)
+        } else {
+            [0.0; D]
+        }
     }
 }
 

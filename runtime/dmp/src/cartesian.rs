@@ -11,9 +11,9 @@ use crate::basis::Basis;
 const X_END: f64 = 0.01;
 /// Rollouts keep integrating after `t = τ` until this close to the goal, for at most
 /// `SETTLE_FRACTION · τ`: a keyframe the DMP does not reach is a grasp that misses.
-const SETTLE_POSITION_M: f64 = 1e-4;
-const SETTLE_ANGLE_RAD: f64 = 1e-3;
-const SETTLE_SPEED_M_S: f64 = 2e-3;
+const SETTLE_POSITION_M: f64 = 3e-4;
+const SETTLE_ANGLE_RAD: f64 = 2e-3;
+const SETTLE_SPEED_M_S: f64 = 3e-3;
 const SETTLE_FRACTION: f64 = 0.5;
 /// Samples a DMP fit needs at the least.
 pub(crate) const MIN_FIT_SAMPLES: usize = 4;
@@ -39,13 +39,29 @@ pub struct DmpParams {
 
 impl Default for DmpParams {
     fn default() -> Self {
-        DmpParams { n_basis: 200, alpha_y: 25.0, beta_y: 6.25, alpha_x: -X_END.ln(), spacing: BasisSpacing::Time, dt_s: 0.001, min_scaling_span_m: 0.02 }
+        DmpParams {
+            n_basis: 200,
+            alpha_y: 25.0,
+            beta_y: 6.25,
+            alpha_x: -X_END.ln(),
+            spacing: BasisSpacing::Time,
+            dt_s: 0.001,
+            min_scaling_span_m: 0.02,
+        }
     }
 }
 
 impl From<&DmpSettings> for DmpParams {
     fn from(s: &DmpSettings) -> Self {
-        DmpParams { n_basis: s.n_basis, alpha_y: s.alpha_y, beta_y: s.beta_y, alpha_x: -X_END.ln(), spacing: s.basis_spacing, dt_s: s.dt_s, min_scaling_span_m: s.min_scaling_span_m }
+        DmpParams {
+            n_basis: s.n_basis,
+            alpha_y: s.alpha_y,
+            beta_y: s.beta_y,
+            alpha_x: -X_END.ln(),
+            spacing: s.basis_spacing,
+            dt_s: s.dt_s,
+            min_scaling_span_m: s.min_scaling_span_m,
+        }
     }
 }
 
@@ -81,6 +97,9 @@ pub struct RolloutOptions {
     pub initial_velocity: Vector3<f64>,
     /// Angular velocity at the start, rad/s.
     pub initial_angular_velocity: Vector3<f64>,
+    /// Keep every n-th integration step (the last is always kept). Integration runs at
+    /// `dt_s` regardless; augmentation keeps 10 ms steps, plenty to resample to 64.
+    pub record_every: usize,
 }
 
 /// A fitted Cartesian DMP: three position DMPs and a quaternion DMP on one phase.
@@ -108,7 +127,10 @@ impl CartesianDmp {
     /// orientation weights the same way on `τ²ω̇ − α_y(β_y · 2log(g q̄) − τω)`.
     pub fn fit(samples: &[Sample], params: &DmpParams) -> Result<CartesianDmp, DmpError> {
         if samples.len() < MIN_FIT_SAMPLES {
-            return Err(DmpError::TooFewSamples { n_samples: samples.len(), min: MIN_FIT_SAMPLES });
+            return Err(DmpError::TooFewSamples {
+                n_samples: samples.len(),
+                min: MIN_FIT_SAMPLES,
+            });
         }
         let n = samples.len();
         let t0 = samples[0].t_s;
@@ -131,13 +153,25 @@ impl CartesianDmp {
             let (a, b) = (k.saturating_sub(1).min(n - 2), k.min(n - 2));
             let ta = (t[a] + t[a + 1]) / 2.0;
             let tb = (t[b] + t[b + 1]) / 2.0;
-            let value = if a == b { half[a] } else { (half[a] + half[b]) / 2.0 };
+            let value = if a == b {
+                half[a]
+            } else {
+                (half[a] + half[b]) / 2.0
+            };
             let accel = if a == b {
                 // At the ends, the acceleration of the nearest interior sample.
-                let (c, d) = if k == 0 { (0, 1.min(n - 2)) } else { ((n - 3).min(n - 2), n - 2) };
+                let (c, d) = if k == 0 {
+                    (0, 1.min(n - 2))
+                } else {
+                    ((n - 3).min(n - 2), n - 2)
+                };
                 let tc = (t[c] + t[c + 1]) / 2.0;
                 let td = (t[d] + t[d + 1]) / 2.0;
-                if d > c { (half[d] - half[c]) / (td - tc) } else { Vector3::zeros() }
+                if d > c {
+                    (half[d] - half[c]) / (td - tc)
+                } else {
+                    Vector3::zeros()
+                }
             } else {
                 (half[b] - half[a]) / (tb - ta)
             };
@@ -168,8 +202,10 @@ impl CartesianDmp {
             let mut target = [0.0f64; 6];
             let mut scale = [x; 6];
             for d in 0..3 {
-                target[d] = tau * tau * ddy[d] - params.alpha_y * (params.beta_y * (g[d] - y[d]) - tau * dy[d]);
-                target[3 + d] = tau * tau * dw[d] - params.alpha_y * (params.beta_y * e[d] - tau * w[d]);
+                target[d] = tau * tau * ddy[d]
+                    - params.alpha_y * (params.beta_y * (g[d] - y[d]) - tau * dy[d]);
+                target[3 + d] =
+                    tau * tau * dw[d] - params.alpha_y * (params.beta_y * e[d] - tau * w[d]);
                 if let Some(s) = span[d] {
                     scale[d] = x * s;
                 }
@@ -181,8 +217,23 @@ impl CartesianDmp {
                 }
             });
         }
-        let weights: Vec<[f64; 6]> = num.iter().zip(&den).map(|(nu, de)| std::array::from_fn(|d| if de[d] > 1e-12 { nu[d] / de[d] } else { 0.0 })).collect();
-        let mut dmp = CartesianDmp { params: params.clone(), basis, tau_s: tau, span, weights, start_velocity, start_angular_velocity, forcing_table: Vec::new() };
+        let weights: Vec<[f64; 6]> = num
+            .iter()
+            .zip(&den)
+            .map(|(nu, de)| {
+                std::array::from_fn(|d| if de[d] > 1e-12 { nu[d] / de[d] } else { 0.0 })
+            })
+            .collect();
+        let mut dmp = CartesianDmp {
+            params: params.clone(),
+            basis,
+            tau_s: tau,
+            span,
+            weights,
+            start_velocity,
+            start_angular_velocity,
+            forcing_table: Vec::new(),
+        };
         dmp.forcing_table = dmp.build_forcing_table(tau);
         Ok(dmp)
     }
@@ -194,7 +245,12 @@ impl CartesianDmp {
 
     /// Options that reproduce the demo's timing and start velocities.
     pub fn rollout_options(&self) -> RolloutOptions {
-        RolloutOptions { tau_s: self.tau_s, initial_velocity: self.start_velocity, initial_angular_velocity: self.start_angular_velocity }
+        RolloutOptions {
+            tau_s: self.tau_s,
+            initial_velocity: self.start_velocity,
+            initial_angular_velocity: self.start_angular_velocity,
+            record_every: 1,
+        }
     }
 
     /// Integrates from `start` to `goal` (semi-implicit Euler at `dt_s`) until `t = τ`,
@@ -206,34 +262,75 @@ impl CartesianDmp {
         let dt = p.dt_s;
         let n_main = (tau / dt).ceil() as usize;
         let n_max = ((1.0 + SETTLE_FRACTION) * tau / dt).ceil() as usize;
-        let table = if (tau - self.tau_s).abs() < 1e-12 { None } else { Some(self.build_forcing_table(tau)) };
+        let table = if (tau - self.tau_s).abs() < 1e-12 {
+            None
+        } else {
+            Some(self.build_forcing_table(tau))
+        };
         let table = table.as_deref().unwrap_or(&self.forcing_table);
 
         let g = goal.position;
         let gq = goal.orientation;
         let y0 = start.position;
-        let scale: [f64; 3] = std::array::from_fn(|d| if self.span[d].is_some() { g[d] - y0[d] } else { 1.0 });
+        let scale: [f64; 3] = std::array::from_fn(|d| {
+            if self.span[d].is_some() {
+                g[d] - y0[d]
+            } else {
+                1.0
+            }
+        });
         let mut y = y0;
         let mut z = options.initial_velocity * tau;
-        let mut q = start.orientation;
+        let mut q = quat_array(&start.orientation);
+        let gq = quat_array(&gq);
         let mut eta = options.initial_angular_velocity * tau;
-        let mut out = Vec::with_capacity(n_main + 1);
-        out.push(State { t_s: 0.0, pose: *start, velocity: z / tau, angular_velocity: eta / tau });
+        let stride = options.record_every.max(1);
+        let mut out = Vec::with_capacity(n_main / stride + 2);
+        out.push(State {
+            t_s: 0.0,
+            pose: *start,
+            velocity: z / tau,
+            angular_velocity: eta / tau,
+        });
+        let state_at =
+            |k: usize, y: Vector3<f64>, z: Vector3<f64>, q: [f64; 4], eta: Vector3<f64>| State {
+                t_s: (k + 1) as f64 * dt,
+                pose: Pose {
+                    position: y,
+                    orientation: UnitQuaternion::new_unchecked(nalgebra::Quaternion::new(
+                        q[0], q[1], q[2], q[3],
+                    )),
+                },
+                velocity: z / tau,
+                angular_velocity: eta / tau,
+            };
+        let inv_tau = 1.0 / tau;
+        let dt_over_tau = dt * inv_tau;
+        let mut until_record = stride;
         for k in 0..n_max {
             let f = table.get(k).copied().unwrap_or([0.0; 6]);
-            let e = (gq * q.inverse()).scaled_axis();
+            let e = rotation_vector(&quat_mul(&gq, &quat_conj(&q)));
             for d in 0..3 {
-                let zdot = (p.alpha_y * (p.beta_y * (g[d] - y[d]) - z[d]) + f[d] * scale[d]) / tau;
+                let zdot =
+                    (p.alpha_y * (p.beta_y * (g[d] - y[d]) - z[d]) + f[d] * scale[d]) * inv_tau;
                 z[d] += zdot * dt;
-                y[d] += z[d] / tau * dt;
-                let etadot = (p.alpha_y * (p.beta_y * e[d] - eta[d]) + f[3 + d]) / tau;
+                y[d] += z[d] * dt_over_tau;
+                let etadot = (p.alpha_y * (p.beta_y * e[d] - eta[d]) + f[3 + d]) * inv_tau;
                 eta[d] += etadot * dt;
             }
-            q = UnitQuaternion::from_scaled_axis(eta * (dt / tau)) * q;
-            let pose = Pose { position: y, orientation: q };
-            let state = State { t_s: (k + 1) as f64 * dt, pose, velocity: z / tau, angular_velocity: eta / tau };
-            out.push(state);
-            if k + 1 >= n_main && (g - y).norm() < SETTLE_POSITION_M && state.velocity.norm() < SETTLE_SPEED_M_S && q.angle_to(&gq) < SETTLE_ANGLE_RAD {
+            q = quat_mul(&quat_exp(&(eta * dt_over_tau)), &q);
+            let settled = k + 1 >= n_main
+                && (g - y).norm_squared() < SETTLE_POSITION_M * SETTLE_POSITION_M
+                && (z * inv_tau).norm_squared() < SETTLE_SPEED_M_S * SETTLE_SPEED_M_S
+                && e.norm_squared() < SETTLE_ANGLE_RAD * SETTLE_ANGLE_RAD;
+            until_record -= 1;
+            if settled || k + 1 == n_max || until_record == 0 {
+                until_record = stride;
+                let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+                q = q.map(|v| v / norm);
+                out.push(state_at(k, y, z, q, eta));
+            }
+            if settled {
                 break;
             }
         }
@@ -252,10 +349,75 @@ impl CartesianDmp {
     }
 }
 
+// Quaternions as `[w, x, y, z]` in the integration loop: nalgebra's unit wrappers
+// renormalise on every operation, which is most of a step's cost.
+
+fn quat_array(q: &UnitQuaternion<f64>) -> [f64; 4] {
+    let q = q.quaternion();
+    [q.w, q.i, q.j, q.k]
+}
+
+fn quat_mul(a: &[f64; 4], b: &[f64; 4]) -> [f64; 4] {
+    [
+        a[0] * b[0] - a[1] * b[1] - a[2] * b[2] - a[3] * b[3],
+        a[0] * b[1] + a[1] * b[0] + a[2] * b[3] - a[3] * b[2],
+        a[0] * b[2] - a[1] * b[3] + a[2] * b[0] + a[3] * b[1],
+        a[0] * b[3] + a[1] * b[2] - a[2] * b[1] + a[3] * b[0],
+    ]
+}
+
+fn quat_conj(q: &[f64; 4]) -> [f64; 4] {
+    [q[0], -q[1], -q[2], -q[3]]
+}
+
+/// `2 log(q)` on the shortest arc: the rotation vector (axis × angle).
+fn rotation_vector(q: &[f64; 4]) -> Vector3<f64> {
+    let sign = if q[0] < 0.0 { -1.0 } else { 1.0 };
+    let v = Vector3::new(q[1], q[2], q[3]) * sign;
+    let n = v.norm();
+    if n < 1e-12 {
+        return v * 2.0;
+    }
+    v * (2.0 * n.atan2(q[0] * sign) / n)
+}
+
+/// The unit quaternion of rotation vector `r`: `exp(r / 2)`.
+fn quat_exp(r: &Vector3<f64>) -> [f64; 4] {
+    let a2 = r.norm_squared();
+    // One integration step turns by ~1e-3 rad: the series is exact to rounding there and
+    // spares a sin/cos per step.
+    if a2 < 1e-6 {
+        let k = 0.5 - a2 / 48.0 + a2 * a2 / 3840.0;
+        return [1.0 - a2 / 8.0 + a2 * a2 / 384.0, r.x * k, r.y * k, r.z * k];
+    }
+    let angle = a2.sqrt();
+    let (sin, cos) = (angle / 2.0).sin_cos();
+    let k = sin / angle;
+    [cos, r.x * k, r.y * k, r.z * k]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use std::f64::consts::PI;
+
+    #[test]
+    fn quaternion_exp_series_matches_the_closed_form() {
+        for r in [
+            Vector3::new(1e-4, -2e-4, 3e-4),
+            Vector3::new(6e-4, 5e-4, -4e-4),
+            Vector3::new(0.3, 0.2, -0.1),
+        ] {
+            let expected = quat_array(&UnitQuaternion::from_scaled_axis(r));
+            let got = quat_exp(&r);
+            for i in 0..4 {
+                assert!(
+                    (expected[i] - got[i]).abs() < 1e-15,
+                    "{r:?}: {expected:?} vs {got:?}"
+                );
+            }
+        }
+    }
 
     /// A pick-like motion: down and sideways with a bump, turning 60° about z, 30 Hz.
     fn demo() -> Vec<Sample> {
@@ -266,7 +428,10 @@ mod tests {
                 let b = s * s * s * (10.0 - 15.0 * s + 6.0 * s * s);
                 let bump = 0.05 * (PI * s).sin();
                 let turn = UnitQuaternion::from_euler_angles(0.0, 0.0, 1.0 * b);
-                let pose = Pose { position: start.position + Vector3::new(0.1 * b, 0.15 * b + bump, -0.3 * b), orientation: turn * start.orientation };
+                let pose = Pose {
+                    position: start.position + Vector3::new(0.1 * b, 0.15 * b + bump, -0.3 * b),
+                    orientation: turn * start.orientation,
+                };
                 Sample { t_s: 3.0 * s, pose }
             })
             .collect()
@@ -281,7 +446,11 @@ mod tests {
     fn reproduces_its_demo() {
         let demo = demo();
         let dmp = CartesianDmp::fit(&demo, &DmpParams::default()).unwrap();
-        let rollout = dmp.rollout(&demo[0].pose, &demo.last().unwrap().pose, &dmp.rollout_options());
+        let rollout = dmp.rollout(
+            &demo[0].pose,
+            &demo.last().unwrap().pose,
+            &dmp.rollout_options(),
+        );
         let mut sq = 0.0;
         let mut worst_angle: f64 = 0.0;
         for s in &demo {
@@ -291,24 +460,47 @@ mod tests {
         }
         let rmse = (sq / demo.len() as f64).sqrt();
         assert!(rmse < 1e-3, "position RMSE {rmse} m");
-        assert!(worst_angle.to_degrees() < 0.5, "orientation error {}°", worst_angle.to_degrees());
+        assert!(
+            worst_angle.to_degrees() < 0.5,
+            "orientation error {}°",
+            worst_angle.to_degrees()
+        );
     }
 
     #[test]
     fn generalises_to_a_new_goal_and_keeps_the_shape() {
         let demo = demo();
         let dmp = CartesianDmp::fit(&demo, &DmpParams::default()).unwrap();
-        let goal = Pose { position: demo.last().unwrap().pose.position + Vector3::new(0.08, -0.05, 0.03), orientation: UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4) * demo.last().unwrap().pose.orientation };
+        let goal = Pose {
+            position: demo.last().unwrap().pose.position + Vector3::new(0.08, -0.05, 0.03),
+            orientation: UnitQuaternion::from_euler_angles(0.0, 0.0, 0.4)
+                * demo.last().unwrap().pose.orientation,
+        };
         let rollout = dmp.rollout(&demo[0].pose, &goal, &dmp.rollout_options());
         let end = rollout.last().unwrap().pose;
-        assert!(end.distance_m(&goal) < 1e-3, "goal error {} m", end.distance_m(&goal));
+        assert!(
+            end.distance_m(&goal) < 1e-3,
+            "goal error {} m",
+            end.distance_m(&goal)
+        );
         assert!(end.angle_rad(&goal).to_degrees() < 0.5);
         // The bump survives: mid-way the path still bulges in y beyond the straight line.
         let mid = pose_at(&rollout, 1.5).position;
         let straight = (demo[0].pose.position + goal.position) / 2.0;
-        assert!(mid.y - straight.y > 0.02, "bump lost: {}", mid.y - straight.y);
+        assert!(
+            mid.y - straight.y > 0.02,
+            "bump lost: {}",
+            mid.y - straight.y
+        );
         for pair in rollout.windows(2) {
-            assert!(pair[0].pose.orientation.quaternion().dot(pair[1].pose.orientation.quaternion()) > 0.0);
+            assert!(
+                pair[0]
+                    .pose
+                    .orientation
+                    .quaternion()
+                    .dot(pair[1].pose.orientation.quaternion())
+                    > 0.0
+            );
             assert!((pair[1].pose.orientation.quaternion().norm() - 1.0).abs() < 1e-9);
         }
     }
@@ -319,8 +511,19 @@ mod tests {
         let dmp = CartesianDmp::fit(&demo, &DmpParams::default()).unwrap();
         let goal = demo.last().unwrap().pose;
         let normal = dmp.rollout(&demo[0].pose, &goal, &dmp.rollout_options());
-        let slow_options = RolloutOptions { tau_s: 2.0 * dmp.tau_s(), ..dmp.rollout_options() };
-        let slow = dmp.rollout(&demo[0].pose, &goal, &RolloutOptions { initial_velocity: slow_options.initial_velocity / 2.0, initial_angular_velocity: slow_options.initial_angular_velocity / 2.0, ..slow_options });
+        let slow_options = RolloutOptions {
+            tau_s: 2.0 * dmp.tau_s(),
+            ..dmp.rollout_options()
+        };
+        let slow = dmp.rollout(
+            &demo[0].pose,
+            &goal,
+            &RolloutOptions {
+                initial_velocity: slow_options.initial_velocity / 2.0,
+                initial_angular_velocity: slow_options.initial_angular_velocity / 2.0,
+                ..slow_options
+            },
+        );
         for t in [0.5, 1.0, 2.0, 2.9] {
             let d = pose_at(&normal, t).distance_m(&pose_at(&slow, 2.0 * t));
             assert!(d < 2e-3, "at t = {t}: {d} m apart");

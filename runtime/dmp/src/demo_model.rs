@@ -4,8 +4,8 @@ use drom_core::skill::{Demo, Frame, PoseRange, Skill, SkillId, SkillSpec};
 use drom_core::{ObjectPose, Pose, Waypoint, gripper_pattern};
 use nalgebra::Vector3;
 
-use crate::cartesian::{CartesianDmp, DmpParams, MIN_FIT_SAMPLES, RolloutOptions, Sample};
 use crate::DmpError;
+use crate::cartesian::{CartesianDmp, DmpParams, MIN_FIT_SAMPLES, RolloutOptions, Sample};
 
 /// Every demo of a skill, fitted.
 #[derive(Debug, Clone)]
@@ -18,8 +18,15 @@ pub struct SkillModel {
 
 /// Fits every demo of `skill`.
 pub fn fit_skill(skill: &Skill) -> Result<SkillModel, DmpError> {
-    let demos = skill.demos.iter().map(|demo| DemoModel::fit(demo, &skill.spec)).collect::<Result<_, _>>()?;
-    Ok(SkillModel { skill: skill.spec.id.clone(), demos })
+    let demos = skill
+        .demos
+        .iter()
+        .map(|demo| DemoModel::fit(demo, &skill.spec))
+        .collect::<Result<_, _>>()?;
+    Ok(SkillModel {
+        skill: skill.spec.id.clone(),
+        demos,
+    })
 }
 
 #[derive(Debug, Clone)]
@@ -54,7 +61,12 @@ pub struct DemoModel {
     pub gripper_pattern: Vec<i8>,
     keyframes_in_anchor: Vec<Pose>,
     segments: Vec<Segment>,
+    record_every: usize,
 }
+
+/// Rollouts keep a state every this many seconds: fine enough for the workspace check
+/// and for resampling to 64 waypoints, and ten times less copying than every 1 ms step.
+const RECORD_PERIOD_S: f64 = 0.01;
 
 impl DemoModel {
     /// Cuts the demo at its keyframes and fits one DMP per segment.
@@ -87,12 +99,26 @@ impl DemoModel {
         for &end in &cuts {
             let part = &samples[begin..=end];
             if part.len() < MIN_FIT_SAMPLES {
-                return Err(DmpError::SegmentTooShort { demo: demo.path.clone(), t_end_s: samples[end].t_s, n_samples: part.len(), min: MIN_FIT_SAMPLES });
+                return Err(DmpError::SegmentTooShort {
+                    demo: demo.path.clone(),
+                    t_end_s: samples[end].t_s,
+                    n_samples: part.len(),
+                    min: MIN_FIT_SAMPLES,
+                });
             }
-            let fit_samples: Vec<Sample> = part.iter().map(|s| Sample { t_s: s.t_s, pose: s.pose }).collect();
+            let fit_samples: Vec<Sample> = part
+                .iter()
+                .map(|s| Sample {
+                    t_s: s.t_s,
+                    pose: s.pose,
+                })
+                .collect();
             let dmp = CartesianDmp::fit(&fit_samples, &params)?;
             let tau = dmp.tau_s();
-            let gripper = part.iter().map(|s| ((s.t_s - part[0].t_s) / tau, s.gripper)).collect();
+            let gripper = part
+                .iter()
+                .map(|s| ((s.t_s - part[0].t_s) / tau, s.gripper))
+                .collect();
             segments.push(Segment { dmp, gripper });
             keyframes_in_anchor.push(to_anchor.compose(&samples[end].pose));
             begin = end;
@@ -106,12 +132,16 @@ impl DemoModel {
             gripper_pattern: gripper_pattern(samples.iter().map(|s| s.gripper)),
             keyframes_in_anchor,
             segments,
+            record_every: ((RECORD_PERIOD_S / params.dt_s).round() as usize).max(1),
         })
     }
 
     /// The keyframes for an anchor at `anchor`, base frame.
     pub fn keyframes(&self, anchor: &Pose) -> Vec<Pose> {
-        self.keyframes_in_anchor.iter().map(|k| anchor.compose(k)).collect()
+        self.keyframes_in_anchor
+            .iter()
+            .map(|k| anchor.compose(k))
+            .collect()
     }
 
     /// Rolls the segments out from `start` with the keyframes moved to `anchor`; returns
@@ -123,23 +153,43 @@ impl DemoModel {
     /// The demo reproduced: its own start, anchor and start velocities.
     pub fn reproduce(&self) -> Vec<(f64, Waypoint)> {
         let options = self.segments.first().map(|s| s.dmp.rollout_options());
-        let (v, w) = options.map(|o| (o.initial_velocity, o.initial_angular_velocity)).unwrap_or_default();
+        let (v, w) = options
+            .map(|o| (o.initial_velocity, o.initial_angular_velocity))
+            .unwrap_or_default();
         self.generate_with(&self.start, &self.anchor_at_recording, v, w)
     }
 
-    fn generate_with(&self, start: &Pose, anchor: &Pose, mut velocity: Vector3<f64>, mut angular_velocity: Vector3<f64>) -> Vec<(f64, Waypoint)> {
+    fn generate_with(
+        &self,
+        start: &Pose,
+        anchor: &Pose,
+        mut velocity: Vector3<f64>,
+        mut angular_velocity: Vector3<f64>,
+    ) -> Vec<(f64, Waypoint)> {
         let mut out: Vec<(f64, Waypoint)> = Vec::new();
         let mut current = *start;
         let mut t_offset = 0.0;
         for (segment, keyframe) in self.segments.iter().zip(&self.keyframes_in_anchor) {
             let goal = anchor.compose(keyframe);
             let tau = segment.dmp.tau_s();
-            let options = RolloutOptions { tau_s: tau, initial_velocity: velocity, initial_angular_velocity: angular_velocity };
+            let options = RolloutOptions {
+                tau_s: tau,
+                initial_velocity: velocity,
+                initial_angular_velocity: angular_velocity,
+                record_every: self.record_every,
+            };
             let states = segment.dmp.rollout(&current, &goal, &options);
             let skip = usize::from(!out.is_empty());
             for state in &states[skip..] {
-                let command = if segment.gripper_at(state.t_s / tau) > 0.0 { 1.0 } else { -1.0 };
-                out.push((t_offset + state.t_s, Waypoint::from_pose(&state.pose, command)));
+                let command = if segment.gripper_at(state.t_s / tau) > 0.0 {
+                    1.0
+                } else {
+                    -1.0
+                };
+                out.push((
+                    t_offset + state.t_s,
+                    Waypoint::from_pose(&state.pose, command),
+                ));
             }
             if let Some(last) = states.last() {
                 current = last.pose;

@@ -25,7 +25,9 @@ pub enum DmpError {
         min: usize,
     },
     /// Every draw for one trajectory was rejected.
-    #[error("skill `{skill}`, demo `{demo}`: {attempts} draws in a row were rejected (last: {last_reason}); widen the workspace or narrow the ranges")]
+    #[error(
+        "skill `{skill}`, demo `{demo}`: {attempts} draws in a row were rejected (last: {last_reason}); widen the workspace or narrow the ranges"
+    )]
     Exhausted {
         /// The skill.
         skill: String,

@@ -46,4 +46,3 @@ pub use cartesian::{CartesianDmp, DmpParams, RolloutOptions, Sample, State};
 pub use demo_model::{DemoModel, SkillModel, fit_skill};
 pub use error::DmpError;
 pub use resample::resample;
-

@@ -1,0 +1,168 @@
+use std::process::ExitCode;
+use std::sync::Mutex;
+
+use drom_core::DEFAULT_HORIZON;
+use drom_dataset::{BuildOptions, Cache, Combined, SkillOutcome, build, drom_home};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde_json::json;
+
+use crate::Cli;
+use crate::load::{load, n_errors, print_errors};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Only (re)generate these skills (repeatable); others are reused from the cache.
+    #[arg(long = "skill", value_name = "ID")]
+    only: Vec<String>,
+    /// Augmentation seed: the same seed gives byte-identical datasets.
+    #[arg(long, default_value_t = 7)]
+    seed: u64,
+    /// Waypoints per trajectory.
+    #[arg(long, default_value_t = DEFAULT_HORIZON)]
+    horizon: usize,
+}
+
+pub fn run(cli: &Cli, args: &Args) -> anyhow::Result<ExitCode> {
+    let loaded = load(cli)?;
+    for id in &args.only {
+        if loaded.skills.get(id).is_none() {
+            let known: Vec<&str> = loaded
+                .skills
+                .skills
+                .iter()
+                .map(|s| s.spec.id.0.as_str())
+                .collect();
+            anyhow::bail!(
+                "no valid skill `{id}` in {} (valid: {})",
+                cli.skills.display(),
+                known.join(", ")
+            );
+        }
+    }
+    if !cli.json {
+        print_errors(&loaded);
+    }
+    let cache = Cache::new(drom_home());
+    let bar = if cli.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(loaded.skills.skills.len() as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} augmenting [{bar:30}] {pos}/{len} skills {msg} ({elapsed})",
+        )?
+        .progress_chars("=> "),
+    );
+    let last = Mutex::new(String::new());
+    let options = BuildOptions {
+        seed: args.seed,
+        horizon: args.horizon,
+        only: args.only.clone(),
+    };
+    let report = build(&loaded.skills, &loaded.robots, &cache, &options, &|r| {
+        if let Ok(mut last) = last.lock() {
+            *last = r.skill.clone();
+            bar.set_message(last.clone());
+        }
+        bar.inc(1);
+    });
+    bar.finish_and_clear();
+
+    let failed = report.n_failed() > 0 || n_errors(&loaded) > 0;
+    if cli.json {
+        let skills: Vec<_> = report
+            .skills
+            .iter()
+            .map(|s| {
+                let (status, error) = match &s.outcome {
+                    SkillOutcome::Generated => ("generated", None),
+                    SkillOutcome::Cached => ("cached", None),
+                    SkillOutcome::Missing => ("missing", None),
+                    SkillOutcome::Failed(e) => ("failed", Some(error_chain(e))),
+                };
+                json!({"skill": s.skill, "status": status, "error": error, "entry": s.manifest})
+            })
+            .collect();
+        let errors: Vec<String> = loaded
+            .robots
+            .errors
+            .iter()
+            .map(|e| e.to_string())
+            .chain(loaded.skills.errors.iter().map(|e| e.error.to_string()))
+            .collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &json!({"skills": skills, "invalid": errors, "combined": combined_text(&report.combined), "cache": cache.root(), "elapsed_s": report.elapsed.as_secs_f64()})
+            )?
+        );
+    } else {
+        println!(
+            "{:<16} {:>5} {:>9} {:>8} {:>8}  status",
+            "skill", "demos", "generated", "rejected", "time"
+        );
+        let mut total = 0;
+        for s in &report.skills {
+            let (demos, n, rejected, time) = match &s.manifest {
+                Some(m) => (
+                    m.demos.len().to_string(),
+                    m.n_trajectories.to_string(),
+                    m.rejected.total().to_string(),
+                    format!("{:.2}s", m.elapsed_s),
+                ),
+                None => ("-".into(), "-".into(), "-".into(), "-".into()),
+            };
+            let status = match &s.outcome {
+                SkillOutcome::Generated => "generated".to_string(),
+                SkillOutcome::Cached => "cached".to_string(),
+                SkillOutcome::Missing => "not cached (not asked for)".to_string(),
+                SkillOutcome::Failed(e) => format!("FAILED: {}", error_chain(e)),
+            };
+            if matches!(s.outcome, SkillOutcome::Generated) {
+                total += s.manifest.as_ref().map(|m| m.n_trajectories).unwrap_or(0);
+            }
+            println!(
+                "{:<16} {:>5} {:>9} {:>8} {:>8}  {status}",
+                s.skill, demos, n, rejected, time
+            );
+        }
+        println!(
+            "{} skills generated ({total} trajectories), {} cached, {} failed in {:.2}s",
+            report.n_generated(),
+            report.n_cached(),
+            report.n_failed(),
+            report.elapsed.as_secs_f64()
+        );
+        println!(
+            "dataset: {} ({})",
+            cache.dataset_path().display(),
+            combined_text(&report.combined)
+        );
+    }
+    Ok(if failed {
+        ExitCode::FAILURE
+    } else {
+        ExitCode::SUCCESS
+    })
+}
+
+fn combined_text(combined: &Combined) -> String {
+    match combined {
+        Combined::Written => "written".into(),
+        Combined::Unchanged => "unchanged".into(),
+        Combined::Skipped(why) => format!("not written: {why}"),
+        Combined::Failed(e) => format!("FAILED: {}", error_chain(e)),
+    }
+}
+
+fn error_chain(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(cause) = source {
+        text.push_str(": ");
+        text.push_str(&cause.to_string());
+        source = cause.source();
+    }
+    text
+}

@@ -1,0 +1,11 @@
+# Written by drom-demogen: push button on a small panel; approached along its axis, pressed 6 mm, released
+note: "push button on a small panel; approached along its axis, pressed 6 mm, released"
+objects:
+  button: {x: 0.520, y: 0.380, z: 0.020, yaw_deg: 186.0}
+via_s: [2.727, 3.857, 4.593, 5.483]
+ranges:
+  button:
+    x: [0.3, 0.7]
+    y: [0.3, 0.45]
+    z: [0, 0.05]
+    yaw_deg: [150, 210]

@@ -1,0 +1,37 @@
+id: place_in_drawer
+robot: panda
+description: Lower the object held in the gripper into the open drawer and release it.
+# Objects the skill finds in the scene by type.
+fixtures:
+  - {name: drawer, type: drawer}
+# Demo CSVs are recorded in the robot base frame; keyframes move with the first object.
+demo_frame: base
+dmp:
+  n_basis: 200
+  alpha_y: 25.0
+  beta_y: 6.25
+augmentation:
+  count: 300
+  objects:
+    drawer:
+      x: [0.56, 0.68]
+      y: [-0.12, 0.12]
+      z: [0.08, 0.16]
+      yaw_deg: [160, 200]
+  start:
+    jitter_m: 0.0
+    jitter_deg: 8.0
+    region:
+      x: [0.2, 0.5]
+      y: [-0.1, 0.1]
+      z: [0.14, 0.22]
+planner:
+  examples:
+    - query: "Put the red cube in the drawer"
+      thinking: "the drawer must be open first: grab the handle, open it, pick the red cube, place it in the drawer, close it"
+      plan:
+        - {action: grab_handle}
+        - {action: open_drawer}
+        - {action: pick_cube, object: red}
+        - {action: place_in_drawer}
+        - {action: close_drawer}

@@ -1,0 +1,35 @@
+id: stack_cube
+robot: panda
+description: Place the cube held in the gripper on top of another cube, aligned, and let go.
+# Objects the caller names, e.g. pick_cube("red").
+parameters:
+  - {name: target, type: cube}
+# Demo CSVs are recorded in the robot base frame; keyframes move with the first object.
+demo_frame: base
+dmp:
+  n_basis: 200
+  alpha_y: 25.0
+  beta_y: 6.25
+augmentation:
+  count: 300
+  objects:
+    target:
+      x: [0.2, 0.5]
+      y: [-0.1, 0.1]
+      z: [0.0, 0.05]
+      yaw_deg: [0, 180]
+      symmetry_deg: 90
+  start:
+    jitter_m: 0.0
+    jitter_deg: 8.0
+    region:
+      x: [0.2, 0.5]
+      y: [-0.1, 0.1]
+      z: [0.14, 0.22]
+planner:
+  examples:
+    - query: "Stack the green cube on the yellow"
+      thinking: "the green cube goes on top: pick it, then stack it on the yellow one"
+      plan:
+        - {action: pick_cube, object: green}
+        - {action: stack_cube, object: yellow}

@@ -1,0 +1,27 @@
+id: stir
+robot: crx25ia
+description: Lower the held spoon into the container and stir five full turns.
+# Objects the skill finds in the scene by type.
+fixtures:
+  - {name: container, type: pot}
+# Demo CSVs are recorded in the robot base frame; keyframes move with the first object.
+demo_frame: base
+dmp:
+  n_basis: 200
+  alpha_y: 25.0
+  beta_y: 6.25
+augmentation:
+  count: 300
+  objects:
+    container:
+      x: [0.3, 0.7]
+      y: [0.3, 0.45]
+      z: [0.0, 0.05]
+      yaw_deg: [-30, 30]
+  start:
+    jitter_m: 0.0
+    jitter_deg: 8.0
+    region:
+      x: [0.35, 0.60]
+      y: [0.0, 0.25]
+      z: [0.55, 0.75]
