@@ -144,9 +144,12 @@ fn bounds(values: impl Iterator<Item = f64>) -> (f64, f64) {
     let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
         (lo.min(v), hi.max(v))
     });
-    let pad = ((hi - lo) * 0.05).max(1e-3);
+    let pad = ((hi - lo) * 0.05).max(0.02);
     (lo - pad, hi + pad)
 }
+
+/// How a panel reads a value off a waypoint, given the trajectory's first waypoint.
+type Value = fn(&[f64; 8], &[f64; 8]) -> f64;
 
 type Panel<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
@@ -164,18 +167,18 @@ fn draw(
     let (header, body) = root.split_vertically(40);
     header.titled(title, ("sans-serif", 22))?;
     let panels = body.split_evenly((2, 3));
-    let over_time: [(&str, Box<dyn Fn(&[f64; 8], &[f64; 8]) -> f64>); 5] = [
-        ("x (m)", Box::new(|_, w| w[0])),
-        ("y (m)", Box::new(|_, w| w[1])),
-        ("z (m)", Box::new(|_, w| w[2])),
-        ("rotation from start (deg)", Box::new(rotation_deg)),
-        ("gripper (-1 open, +1 closed)", Box::new(|_, w| w[7])),
+    let over_time: [(&str, Value); 5] = [
+        ("x (m)", |_, w| w[0]),
+        ("y (m)", |_, w| w[1]),
+        ("z (m)", |_, w| w[2]),
+        ("rotation from start (deg)", rotation_deg),
+        ("gripper (-1 open, +1 closed)", |_, w| w[7]),
     ];
     for (panel, (label, value)) in [&panels[0], &panels[1], &panels[2], &panels[4], &panels[5]]
         .into_iter()
         .zip(over_time.iter())
     {
-        time_panel(panel, label, curves, value.as_ref())?;
+        time_panel(panel, label, curves, *value)?;
     }
     plane_panel(&panels[3], curves, objects)?;
     root.present()?;
@@ -186,7 +189,7 @@ fn time_panel(
     area: &Panel<'_>,
     label: &str,
     curves: &[Curve],
-    value: &dyn Fn(&[f64; 8], &[f64; 8]) -> f64,
+    value: Value,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let (lo, hi) = bounds(
         curves

@@ -497,7 +497,10 @@ pub(crate) fn parse_yaml<T: DeserializeOwned>(path: &Path, text: &str) -> Result
             }
             _ => (None, message.clone()),
         };
-        let field = field.or_else(|| unknown_field_name(&message));
+        let field = match (field, unknown_field_name(&message)) {
+            (Some(prefix), Some(name)) => Some(format!("{prefix}.{name}")),
+            (prefix, name) => prefix.or(name),
+        };
         Error::Parse {
             location: Location {
                 path: path.to_path_buf(),
@@ -510,7 +513,10 @@ pub(crate) fn parse_yaml<T: DeserializeOwned>(path: &Path, text: &str) -> Result
 }
 
 fn unknown_field_name(message: &str) -> Option<String> {
-    let rest = message.split("unknown field `").nth(1)?;
+    let rest = message
+        .split("unknown field `")
+        .nth(1)
+        .or_else(|| message.split("missing field `").nth(1))?;
     Some(rest.split('`').next()?.to_string())
 }
 
@@ -1072,5 +1078,280 @@ fn csv_error(path: &Path, error: csv::Error) -> Error {
             field: None,
         },
         message: error.to_string().to_lowercase(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::robot::{Aabb, RobotSpec};
+
+    const SKILL_YAML: &str = "id: probe
+robot: bot
+description: a test skill
+parameters:
+  - {name: object, type: cube}
+augmentation:
+  count: 8
+  objects:
+    object:
+      x: [0.3, 0.4]
+      y: [-0.1, 0.1]
+      z: [0.0, 0.0]
+      yaw_deg: [0, 90]
+";
+
+    fn robots() -> RobotSet {
+        let workspace = Aabb {
+            min: [-1.0; 3],
+            max: [1.0; 3],
+        };
+        RobotSet {
+            robots: vec![RobotSpec {
+                id: "bot".into(),
+                description: String::new(),
+                workspace,
+                home: Pose::identity(),
+                path: PathBuf::new(),
+            }],
+            errors: vec![],
+        }
+    }
+
+    fn demo_csv(n_rows: usize) -> String {
+        let mut csv = String::from("t,px,py,pz,qx,qy,qz,qw,g\n");
+        for k in 0..n_rows {
+            let g = if k < n_rows / 2 { -1 } else { 1 };
+            csv.push_str(&format!(
+                "{:.4},{:.4},0.0,0.2,1.0,0.0,0.0,0.0,{g}\n",
+                k as f64 / 30.0,
+                0.3 + 0.005 * k as f64
+            ));
+        }
+        csv
+    }
+
+    /// Writes a valid skill folder `probe` into `root`, then lets `edit` break it.
+    fn write_skill(root: &Path, edit: impl FnOnce(&Path)) -> PathBuf {
+        let dir = root.join("probe");
+        std::fs::create_dir_all(dir.join("demos")).unwrap();
+        std::fs::write(dir.join("skill.yaml"), SKILL_YAML).unwrap();
+        std::fs::write(dir.join("demos/demo_0.csv"), demo_csv(12)).unwrap();
+        std::fs::write(
+            dir.join("demos/demo_0.yaml"),
+            "objects:\n  object: {x: 0.35, y: 0.0, z: 0.0, yaw_deg: 10}\n",
+        )
+        .unwrap();
+        std::fs::write(
+            dir.join("utterances.txt"),
+            "# comment\npick it up\n\ngrab the cube\n",
+        )
+        .unwrap();
+        edit(&dir);
+        dir
+    }
+
+    fn replace(path: &Path, from: &str, to: &str) {
+        let text = std::fs::read_to_string(path).unwrap();
+        assert!(text.contains(from), "fixture has no `{from}`");
+        std::fs::write(path, text.replacen(from, to, 1)).unwrap();
+    }
+
+    /// Breaks the fixture with `edit` and checks the error names `file`, `line`, a field
+    /// containing `field`, and says `what`.
+    fn check(
+        edit: impl FnOnce(&Path),
+        file: &str,
+        line: Option<usize>,
+        field: Option<&str>,
+        what: &str,
+    ) {
+        let root = tempfile::tempdir().unwrap();
+        let dir = write_skill(root.path(), edit);
+        let error = load_skill(&dir, &robots()).expect_err("the broken folder must not load");
+        let location = error.location();
+        let text = error.to_string();
+        assert!(
+            location.path.ends_with(file),
+            "{text}: expected file {file}"
+        );
+        assert_eq!(location.line, line, "{text}: line");
+        match field {
+            Some(field) => assert!(
+                location.field.as_deref().is_some_and(|f| f.contains(field)),
+                "{text}: expected field {field}"
+            ),
+            None => assert_eq!(location.field, None, "{text}"),
+        }
+        assert!(text.contains(what), "`{text}` should say `{what}`");
+    }
+
+    #[test]
+    fn valid_fixture_loads() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = write_skill(root.path(), |_| {});
+        let skill = load_skill(&dir, &robots()).unwrap();
+        assert_eq!(skill.spec.id.0, "probe");
+        assert_eq!(skill.spec.anchor, Frame::Object(0));
+        assert_eq!(skill.demos[0].samples.len(), 12);
+        assert_eq!(skill.utterances, vec!["pick it up", "grab the cube"]);
+        assert_eq!(skill.spec.dmp.n_basis, 200);
+        assert!((skill.spec.dmp.beta_y - 6.25).abs() < 1e-12);
+        // Sign-continuity is restored on load: the fixture's w = 0 quaternions stay put,
+        // a flipped one would be negated.
+        assert!(
+            skill.demos[0]
+                .samples
+                .iter()
+                .all(|s| s.pose.quat_xyzw()[0] > 0.99)
+        );
+    }
+
+    #[test]
+    fn skill_yaml_errors_name_line_and_field() {
+        check(
+            |d| replace(&d.join("skill.yaml"), "description: a test skill\n", ""),
+            "skill.yaml",
+            Some(1),
+            Some("description"),
+            "missing field",
+        );
+        check(
+            |d| replace(&d.join("skill.yaml"), "count: 8", "count: 8\n  colour: red"),
+            "skill.yaml",
+            Some(8),
+            Some("colour"),
+            "unknown field",
+        );
+        check(
+            |d| replace(&d.join("skill.yaml"), "count: 8", "count: many"),
+            "skill.yaml",
+            Some(7),
+            Some("count"),
+            "invalid type",
+        );
+        check(
+            |d| replace(&d.join("skill.yaml"), "x: [0.3, 0.4]", "x: [0.4, 0.3]"),
+            "skill.yaml",
+            Some(10),
+            Some("augmentation.objects.object.x"),
+            "min <= max",
+        );
+        check(
+            |d| replace(&d.join("skill.yaml"), "robot: bot", "robot: r2d2"),
+            "skill.yaml",
+            Some(2),
+            Some("robot"),
+            "r2d2",
+        );
+        check(
+            |d| replace(&d.join("skill.yaml"), "    object:\n", "    cube:\n"),
+            "skill.yaml",
+            Some(9),
+            Some("cube"),
+            "declared object",
+        );
+    }
+
+    #[test]
+    fn demo_errors_name_line_and_column() {
+        let demo = |from: &'static str, to: &'static str| {
+            move |d: &Path| replace(&d.join("demos/demo_0.csv"), from, to)
+        };
+        // The third data row sits on line 4.
+        check(
+            demo("0.0667,0.3100", "0.0667,NaN"),
+            "demo_0.csv",
+            Some(4),
+            Some("px"),
+            "finite",
+        );
+        check(
+            demo("0.0667,0.3100", "0.0667,abc"),
+            "demo_0.csv",
+            Some(4),
+            Some("px"),
+            "`abc`",
+        );
+        check(
+            demo("0.0667,0.3100,0.0,0.2,1.0", "0.0667,0.3100,0.0,0.2,0.5"),
+            "demo_0.csv",
+            Some(4),
+            Some("qx,qy,qz,qw"),
+            "unit quaternion",
+        );
+        check(
+            demo("0.0667,0.3100,0.0,0.2,1.0", "0.0667,0.3100,0.0,0.2,0.0"),
+            "demo_0.csv",
+            Some(4),
+            Some("qx,qy,qz,qw"),
+            "norm 0.000000",
+        );
+        check(
+            demo("t,px", "time,px"),
+            "demo_0.csv",
+            Some(1),
+            Some("header"),
+            "t,px,py",
+        );
+        check(
+            |d| std::fs::write(d.join("demos/demo_0.csv"), demo_csv(9)).unwrap(),
+            "demo_0.csv",
+            None,
+            None,
+            "at least 10 rows",
+        );
+        check(
+            |d| std::fs::remove_file(d.join("demos/demo_0.csv")).unwrap(),
+            "demos",
+            None,
+            None,
+            "at least one demonstration",
+        );
+        check(
+            |d| std::fs::write(d.join("demos/demo_0.yaml"), "objects: {}\n").unwrap(),
+            "demo_0.yaml",
+            Some(1),
+            Some("objects.object"),
+            "recorded pose",
+        );
+        check(
+            |d| std::fs::remove_file(d.join("demos/demo_0.yaml")).unwrap(),
+            "demo_0.yaml",
+            None,
+            None,
+            "sidecar",
+        );
+    }
+
+    #[test]
+    fn utterance_errors_name_the_file() {
+        check(
+            |d| std::fs::write(d.join("utterances.txt"), "# only a comment\n\n").unwrap(),
+            "utterances.txt",
+            None,
+            None,
+            "at least one utterance",
+        );
+        check(
+            |d| std::fs::remove_file(d.join("utterances.txt")).unwrap(),
+            "utterances.txt",
+            None,
+            None,
+            "cannot read",
+        );
+    }
+
+    #[test]
+    fn a_broken_folder_does_not_take_the_others_down() {
+        let root = tempfile::tempdir().unwrap();
+        write_skill(root.path(), |_| {});
+        let broken = root.path().join("broken");
+        std::fs::create_dir_all(&broken).unwrap();
+        std::fs::write(broken.join("skill.yaml"), "id: broken\nrobot: bot\n").unwrap();
+        let set = load_skills(root.path(), &robots());
+        assert_eq!(set.skills.len(), 1);
+        assert_eq!(set.errors.len(), 1);
+        assert!(set.errors[0].folder.ends_with("broken"));
     }
 }

@@ -151,7 +151,7 @@ pub fn record(demo: &DemoRecipe, seed: u64) -> Recording {
         gripper,
     );
     for key in &demo.keys {
-        let target = key.target(&anchor, &current);
+        let target = nearest_roll(key.target(&anchor, &current), &current);
         move_to(
             &mut path, &mut t, &anchor, &current, &target, key, gripper, fine_dt, &mut rng,
         );
@@ -250,6 +250,22 @@ fn move_to(
             },
             gripper,
         ));
+    }
+}
+
+/// A parallel gripper grasps the same way turned half a turn about its own axis; a
+/// demonstrator turns the wrist the short way. Without this a key could sit 180° from
+/// the previous one, where the rotation between them has no unique axis.
+fn nearest_roll(target: Pose, current: &Pose) -> Pose {
+    let half_turn = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), PI);
+    let flipped = Pose {
+        position: target.position,
+        orientation: target.orientation * half_turn,
+    };
+    if flipped.angle_rad(current) + 1e-6 < target.angle_rad(current) {
+        flipped
+    } else {
+        target
     }
 }
 

@@ -4,6 +4,7 @@
 //!   integration step, validated and resampled to 64 waypoints (no file I/O).
 //! - `dmp/augment/pick_cube_x300`: one skill.
 //! - `dmp/fit/one_demo`: fitting the segment DMPs of one demo.
+#![allow(clippy::expect_used, clippy::panic)] // A benchmark without its fixtures has nothing to measure.
 
 use std::path::Path;
 

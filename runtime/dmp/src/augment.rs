@@ -95,8 +95,7 @@ pub fn augment_skill(
     let spec = &skill.spec;
     let count = spec.augmentation.count;
     let n_demos = model.demos.len();
-    let results: Vec<Result<(Trajectory, Vec<ObjectPose>, usize, Rejections), DmpError>> = (0
-        ..count)
+    let results: Vec<Result<Drawn, DmpError>> = (0..count)
         .into_par_iter()
         .map(|index| {
             let demo_idx = index * n_demos / count;
@@ -164,6 +163,9 @@ pub fn augment_skill(
     out.elapsed = started.elapsed();
     Ok(out)
 }
+
+/// One accepted draw: the trajectory, its object poses, its demo, what was rejected first.
+type Drawn = (Trajectory, Vec<ObjectPose>, usize, Rejections);
 
 enum Rejection {
     NonFinite,

@@ -89,9 +89,9 @@ mod tests {
         for &x in &[1.0, 0.7, 0.2, 0.05, 0.011] {
             let mut num = 0.0;
             let mut den = 0.0;
-            for i in 0..200 {
+            for (i, weight) in weights.iter().enumerate() {
                 let psi = (-basis.widths[i] * (x - basis.centers[i]).powi(2)).exp();
-                num += psi * weights[i][0];
+                num += psi * weight[0];
                 den += psi;
             }
             assert!((basis.normalized(x, &weights)[0] - num / den).abs() < 1e-9);

@@ -10,11 +10,14 @@ use crate::basis::Basis;
 /// The phase at `t = τ`; `α_x = -ln(X_END)`.
 const X_END: f64 = 0.01;
 /// Rollouts keep integrating after `t = τ` until this close to the goal, for at most
-/// `SETTLE_FRACTION · τ`: a keyframe the DMP does not reach is a grasp that misses.
+/// `SETTLE_FRACTION · τ`: a keyframe the DMP does not reach is a grasp that misses. Speed
+/// is not part of it: a demo's own tremor keeps it moving at its end.
 const SETTLE_POSITION_M: f64 = 3e-4;
 const SETTLE_ANGLE_RAD: f64 = 2e-3;
-const SETTLE_SPEED_M_S: f64 = 3e-3;
 const SETTLE_FRACTION: f64 = 0.5;
+/// Orientation axes that turn less than this in the demo (about 6°) are not scaled: Ude
+/// et al.'s `D_o = diag(2 log(g q̄0))` blows up as a component goes to zero.
+const MIN_SCALING_ANGLE_RAD: f64 = 0.1;
 /// Samples a DMP fit needs at the least.
 pub(crate) const MIN_FIT_SAMPLES: usize = 4;
 
@@ -108,8 +111,9 @@ pub struct CartesianDmp {
     params: DmpParams,
     basis: Basis,
     tau_s: f64,
-    /// The demonstrated span `g - y0` per axis, `None` where too small to scale by.
-    span: [Option<f64>; 3],
+    /// The demonstrated span per axis, `None` where too small to scale by: `g - y0` for
+    /// position, the components of `2 log(g q̄0)` for orientation (Ude et al.'s `D_o`).
+    span: [Option<f64>; 6],
     /// Per basis: three position weights, then three orientation weights.
     weights: Vec<[f64; 6]>,
     /// Demo start velocities, so that a reproduction starts as the demo did.
@@ -179,9 +183,15 @@ impl CartesianDmp {
         };
 
         let alpha_x = params.alpha_x;
-        let span: [Option<f64>; 3] = std::array::from_fn(|d| {
-            let s = g[d] - y0[d];
-            (s.abs() >= params.min_scaling_span_m).then_some(s)
+        let e0 = (gq * samples[0].pose.orientation.inverse()).scaled_axis();
+        let span: [Option<f64>; 6] = std::array::from_fn(|d| {
+            if d < 3 {
+                let s = g[d] - y0[d];
+                (s.abs() >= params.min_scaling_span_m).then_some(s)
+            } else {
+                let s = e0[d - 3];
+                (s.abs() >= MIN_SCALING_ANGLE_RAD).then_some(s)
+            }
         });
         let basis = Basis::new(params.n_basis, alpha_x, params.spacing);
         let mut num = vec![[0.0f64; 6]; basis.len()];
@@ -206,6 +216,8 @@ impl CartesianDmp {
                     - params.alpha_y * (params.beta_y * (g[d] - y[d]) - tau * dy[d]);
                 target[3 + d] =
                     tau * tau * dw[d] - params.alpha_y * (params.beta_y * e[d] - tau * w[d]);
+            }
+            for d in 0..6 {
                 if let Some(s) = span[d] {
                     scale[d] = x * s;
                 }
@@ -272,12 +284,11 @@ impl CartesianDmp {
         let g = goal.position;
         let gq = goal.orientation;
         let y0 = start.position;
-        let scale: [f64; 3] = std::array::from_fn(|d| {
-            if self.span[d].is_some() {
-                g[d] - y0[d]
-            } else {
-                1.0
-            }
+        let e0 = (gq * start.orientation.inverse()).scaled_axis();
+        let scale: [f64; 6] = std::array::from_fn(|d| match (self.span[d], d < 3) {
+            (None, _) => 1.0,
+            (Some(_), true) => g[d] - y0[d],
+            (Some(_), false) => e0[d - 3],
         });
         let mut y = y0;
         let mut z = options.initial_velocity * tau;
@@ -315,13 +326,13 @@ impl CartesianDmp {
                     (p.alpha_y * (p.beta_y * (g[d] - y[d]) - z[d]) + f[d] * scale[d]) * inv_tau;
                 z[d] += zdot * dt;
                 y[d] += z[d] * dt_over_tau;
-                let etadot = (p.alpha_y * (p.beta_y * e[d] - eta[d]) + f[3 + d]) * inv_tau;
+                let etadot =
+                    (p.alpha_y * (p.beta_y * e[d] - eta[d]) + f[3 + d] * scale[3 + d]) * inv_tau;
                 eta[d] += etadot * dt;
             }
             q = quat_mul(&quat_exp(&(eta * dt_over_tau)), &q);
             let settled = k + 1 >= n_main
                 && (g - y).norm_squared() < SETTLE_POSITION_M * SETTLE_POSITION_M
-                && (z * inv_tau).norm_squared() < SETTLE_SPEED_M_S * SETTLE_SPEED_M_S
                 && e.norm_squared() < SETTLE_ANGLE_RAD * SETTLE_ANGLE_RAD;
             until_record -= 1;
             if settled || k + 1 == n_max || until_record == 0 {

@@ -113,6 +113,10 @@ impl DemoModel {
                     pose: s.pose,
                 })
                 .collect();
+            let turn = part[0].pose.angle_rad(&part[part.len() - 1].pose);
+            if turn.to_degrees() > 170.0 {
+                tracing::warn!(demo = %demo.path.display(), t_end_s = samples[end].t_s, turn_deg = turn.to_degrees(), "a segment turns almost half a turn: the orientation DMP's rotation axis is ill-defined there; turn the wrist the short way when demonstrating");
+            }
             let dmp = CartesianDmp::fit(&fit_samples, &params)?;
             let tau = dmp.tau_s();
             let gripper = part

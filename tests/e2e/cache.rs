@@ -1,0 +1,144 @@
+//! The dataset cache: what changed is rebuilt, nothing else; the combined dataset.
+
+use drom_core::robot::load_robots;
+use drom_core::skill::load_skills;
+use drom_dataset::{BuildOptions, BuildReport, Cache, Combined, SkillOutcome, build, read_dataset};
+
+use crate::{copy_skills, root};
+
+fn run(skills_dir: &std::path::Path, cache: &Cache, seed: u64) -> BuildReport {
+    let robots = load_robots(&root().join("robots"));
+    let skills = load_skills(skills_dir, &robots);
+    build(
+        &skills,
+        &robots,
+        cache,
+        &BuildOptions {
+            seed,
+            horizon: 64,
+            only: vec![],
+        },
+        &|_| {},
+    )
+}
+
+fn outcome(report: &BuildReport, skill: &str) -> &'static str {
+    match report
+        .skills
+        .iter()
+        .find(|s| s.skill == skill)
+        .map(|s| &s.outcome)
+    {
+        Some(SkillOutcome::Generated) => "generated",
+        Some(SkillOutcome::Cached) => "cached",
+        Some(SkillOutcome::Missing) => "missing",
+        Some(SkillOutcome::Failed(_)) => "failed",
+        None => "absent",
+    }
+}
+
+#[test]
+fn a_changed_skill_invalidates_only_its_own_entry() {
+    let skills = tempfile::tempdir().unwrap();
+    let home = tempfile::tempdir().unwrap();
+    copy_skills(skills.path(), &["pick_cube", "stack_cube"]);
+    let cache = Cache::new(home.path());
+
+    let first = run(skills.path(), &cache, 7);
+    assert_eq!((first.n_generated(), first.n_cached()), (2, 0));
+    assert!(matches!(first.combined, Combined::Written));
+    let dataset = read_dataset(&cache.dataset_path()).unwrap();
+    assert_eq!(
+        (dataset.n, dataset.horizon, dataset.n_objects),
+        (600, 64, 1)
+    );
+    assert_eq!(dataset.skill_index.iter().filter(|&&i| i == 0).count(), 300);
+    assert!(dataset.context_mask.iter().all(|&m| m == 1));
+    let bytes = std::fs::read(cache.dataset_path()).unwrap();
+
+    let second = run(skills.path(), &cache, 7);
+    assert_eq!((second.n_generated(), second.n_cached()), (0, 2));
+    assert!(matches!(second.combined, Combined::Unchanged));
+
+    let utterances = skills.path().join("stack_cube/utterances.txt");
+    let text = std::fs::read_to_string(&utterances).unwrap();
+    std::fs::write(
+        &utterances,
+        format!("{text}set it down on top of that cube\n"),
+    )
+    .unwrap();
+    let third = run(skills.path(), &cache, 7);
+    assert_eq!(outcome(&third, "stack_cube"), "generated");
+    assert_eq!(outcome(&third, "pick_cube"), "cached");
+    assert!(matches!(third.combined, Combined::Written));
+    // Utterances do not change trajectories: same bytes, a new manifest.
+    assert_eq!(std::fs::read(cache.dataset_path()).unwrap(), bytes);
+    let stack_entries = std::fs::read_dir(cache.entries_dir())
+        .unwrap()
+        .filter(|e| {
+            e.as_ref()
+                .unwrap()
+                .file_name()
+                .to_string_lossy()
+                .starts_with("stack_cube-")
+        })
+        .count();
+    assert_eq!(
+        stack_entries, 2,
+        "the stale entry is removed: one .safetensors and one .json remain"
+    );
+}
+
+#[test]
+fn same_seed_same_bytes_in_two_caches() {
+    let skills = tempfile::tempdir().unwrap();
+    copy_skills(skills.path(), &["grab_handle"]);
+    let (a, b, c) = (
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+        tempfile::tempdir().unwrap(),
+    );
+    run(skills.path(), &Cache::new(a.path()), 5);
+    run(skills.path(), &Cache::new(b.path()), 5);
+    run(skills.path(), &Cache::new(c.path()), 6);
+    let read =
+        |dir: &tempfile::TempDir| std::fs::read(Cache::new(dir.path()).dataset_path()).unwrap();
+    assert_eq!(read(&a), read(&b));
+    assert_ne!(read(&a), read(&c));
+}
+
+#[test]
+fn a_broken_skill_does_not_stop_the_others_from_augmenting() {
+    let skills = tempfile::tempdir().unwrap();
+    let home = tempfile::tempdir().unwrap();
+    copy_skills(skills.path(), &["pick_cube", "stir"]);
+    let demo = skills.path().join("stir/demos/demo_0.csv");
+    let text = std::fs::read_to_string(&demo).unwrap();
+    let mut lines: Vec<String> = text.lines().map(str::to_owned).collect();
+    let mut cells: Vec<String> = lines[5].split(',').map(str::to_owned).collect();
+    cells[1] = "NaN".into();
+    lines[5] = cells.join(",");
+    std::fs::write(&demo, lines.join("\n")).unwrap();
+
+    let robots = load_robots(&root().join("robots"));
+    let set = load_skills(skills.path(), &robots);
+    assert_eq!(set.skills.len(), 1);
+    let error = set.errors[0].error.to_string();
+    assert!(
+        error.contains("demo_0.csv:6") && error.contains("`px`"),
+        "{error}"
+    );
+    let report = build(
+        &set,
+        &robots,
+        &Cache::new(home.path()),
+        &BuildOptions {
+            seed: 7,
+            horizon: 64,
+            only: vec![],
+        },
+        &|_| {},
+    );
+    assert_eq!(outcome(&report, "pick_cube"), "generated");
+    assert!(matches!(report.combined, Combined::Written));
+}
