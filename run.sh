@@ -44,7 +44,15 @@ demo() {
 tests() {
     setup
     say "running the tests"
-    cargo test --workspace --locked
+    local log
+    log="$(mktemp)"
+    local status=0
+    cargo test --workspace --locked 2>&1 | tee "$log" || status=$?
+    # One closing line over every test binary: "N passed, N failed".
+    awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
+         END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
+    rm -f "$log"
+    return "$status"
 }
 
 case "${1:-}" in

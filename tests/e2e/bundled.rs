@@ -151,7 +151,13 @@ fn multi_demo_skills_show_different_approach_directions() {
 fn the_complete_example_in_skills_readme_is_valid_and_is_pick_cube() {
     let readme = std::fs::read_to_string(crate::root().join("skills/README.md")).unwrap();
     let section = readme.split("### A complete example").nth(1).unwrap();
-    let yaml = section.split("```yaml\n").nth(1).unwrap().split("```").next().unwrap();
+    let yaml = section
+        .split("```yaml\n")
+        .nth(1)
+        .unwrap()
+        .split("```")
+        .next()
+        .unwrap();
     let dir = tempfile::tempdir().unwrap();
     crate::copy_skills(dir.path(), &["pick_cube"]);
     std::fs::write(dir.path().join("pick_cube/skill.yaml"), yaml).unwrap();

@@ -206,3 +206,37 @@ pub fn read_dataset(path: &Path) -> Result<Dataset, DatasetError> {
         demo_index: u32s(&demo),
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dataset_round_trips_through_safetensors() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("d.safetensors");
+        let dataset = Dataset {
+            n: 2,
+            horizon: 3,
+            n_objects: 1,
+            trajectories: (0..48).map(|v| v as f32 * 0.5).collect(),
+            context: vec![0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8],
+            context_mask: vec![1, 0],
+            skill_index: vec![0, 4],
+            demo_index: vec![1, 2],
+        };
+        crate::atomic_write(&path, &dataset.to_bytes(&path).unwrap()).unwrap();
+        assert_eq!(read_dataset(&path).unwrap(), dataset);
+        // Nothing but the target is left behind.
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+
+    #[test]
+    fn a_truncated_file_is_a_format_error_naming_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.safetensors");
+        std::fs::write(&path, b"\x10\x00\x00\x00\x00\x00\x00\x00{\"a\":").unwrap();
+        let error = read_dataset(&path).unwrap_err().to_string();
+        assert!(error.contains("bad.safetensors"), "{error}");
+    }
+}
