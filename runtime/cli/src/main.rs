@@ -4,10 +4,14 @@
 //! drom skills                  list and validate skill folders
 //! drom augment [--skill ID]    DMP-augment demos into the dataset cache
 //! drom plot --skill ID         PNG of a skill's demos and augmented trajectories
+//! drom classify "<request>"    route a request: one skill or the planner
+//! drom eval language --data F  routing quality on a labelled JSONL file
 //! ```
 //! Every command takes `--skills DIR` and `--robots DIR` and honours `DROM_HOME`.
 
 mod augment;
+mod heatmap;
+mod language;
 mod load;
 mod plot;
 mod skills;
@@ -45,6 +49,17 @@ enum Command {
     Augment(augment::Args),
     /// Write a PNG of a skill's demos and a sample of its augmented trajectories.
     Plot(plot::Args),
+    /// Route a request: one skill (with its argument) or the planner, and why.
+    Classify(language::ClassifyArgs),
+    /// Evaluate a part of the system on a labelled file.
+    #[command(subcommand)]
+    Eval(Eval),
+}
+
+#[derive(Subcommand)]
+enum Eval {
+    /// Routing quality on a JSONL file: per-skill P/R/F1, confusion matrix, set sizes, accuracy.
+    Language(language::EvalLanguageArgs),
 }
 
 fn main() -> ExitCode {
@@ -60,6 +75,8 @@ fn main() -> ExitCode {
         Command::Skills => skills::run(&cli),
         Command::Augment(args) => augment::run(&cli, args),
         Command::Plot(args) => plot::run(&cli, args),
+        Command::Classify(args) => language::classify(&cli, args),
+        Command::Eval(Eval::Language(args)) => language::eval(&cli, args),
     };
     match result {
         Ok(code) => code,

@@ -3,6 +3,10 @@
 //! - [`Encoder`]: all-MiniLM-L6-v2 in burn (6-layer BERT, mean pooling, L2
 //!   normalisation; what sentence-transformers computes) with the `tokenizers` crate,
 //!   loaded from the real `model.safetensors` and `tokenizer.json`.
+//! - [`calibrate`] / [`Router`]: clustered conformal prediction over the skills'
+//!   utterances (paper §3.2.1): a query's prediction set, its scores against every
+//!   skill's threshold, and the [`Decision`] (one skill, or the planner).
+//! - [`extract_argument`]: the object a single-skill request names, or why none.
 //!
 //! ```no_run
 //! use drom_language::{Encoder, default_model_dir};
@@ -14,13 +18,22 @@
 //! ```
 #![warn(missing_docs)]
 
+mod args;
+mod conformal;
 mod encoder;
 mod error;
 mod model;
+mod skills;
 mod weights;
 
+pub use args::{Argument, extract_argument};
+pub use conformal::{
+    Candidate, ConformalOptions, Decision, PlannerReason, Router, RouterSkill, Routing, calibrate,
+    conformal_quantile, score,
+};
 pub use encoder::{
     EMBEDDING_DIM, Embedding, Encoder, MAX_TOKENS, MODEL_PACKAGE, cosine, default_model_dir,
 };
 pub use error::LanguageError;
 pub use model::{MiniLm, MiniLmConfig};
+pub use skills::{embed_utterances, router_for};

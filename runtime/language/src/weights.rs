@@ -57,9 +57,16 @@ impl Weights<'_> {
 
     /// PyTorch stores `[out, in]`; burn's `Linear` multiplies by `[in, out]`.
     fn linear(&self, prefix: &str, d_in: usize, d_out: usize) -> Result<Linear, LanguageError> {
-        let weight = self
-            .matrix(&format!("{prefix}.weight"), d_out, d_in)?
-            .transpose();
+        // Transposed here, on the bytes: a transposed view would be a strided matmul
+        // operand on every forward pass.
+        let out_in = self.raw(&format!("{prefix}.weight"), &[d_out, d_in])?;
+        let mut in_out = vec![0f32; d_in * d_out];
+        for o in 0..d_out {
+            for i in 0..d_in {
+                in_out[i * d_out + o] = out_in[o * d_in + i];
+            }
+        }
+        let weight = Tensor::from_data(TensorData::new(in_out, [d_in, d_out]), self.device);
         let bias = self.vector(&format!("{prefix}.bias"), d_out)?;
         Ok(Linear {
             weight: Param::from_tensor(weight),
@@ -131,7 +138,7 @@ pub fn load_minilm(
             config.max_positions,
             h,
         )?,
-        token_type: token_types.slice([0..1]).reshape([h]),
+        token_type: token_types.narrow(0, 0, 1).reshape([h]),
         embeddings_norm: w.layer_norm("embeddings.LayerNorm", h, eps)?,
         layers,
         n_heads: config.n_heads,

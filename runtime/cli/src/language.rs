@@ -1,0 +1,459 @@
+//! `drom classify` and `drom eval language`.
+
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use anyhow::{Context, anyhow};
+use drom_core::skill::{SkillSet, SlotRole};
+use drom_dataset::drom_home;
+use drom_language::{
+    Argument, ConformalOptions, Decision, Encoder, Router, Routing, default_model_dir,
+    extract_argument, router_for,
+};
+use serde_json::json;
+
+use crate::Cli;
+use crate::load::{load, print_errors};
+
+/// The cubes of the paper's Franka prompt: the objects a request may name until
+/// perception reports a real scene.
+const DEFAULT_OBJECTS: &str = "red,blue,green,black,purple,gray,yellow";
+
+#[derive(clap::Args)]
+pub struct RouterArgs {
+    /// Miscoverage level α of the conformal thresholds.
+    #[arg(long, default_value_t = 0.1)]
+    alpha: f64,
+    /// Seed of the calibration split.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Calibrate leave-one-out over all utterances instead of a held-back split.
+    #[arg(long)]
+    leave_one_out: bool,
+    /// Share of each skill's utterances held back for calibration.
+    #[arg(long, default_value_t = 0.4)]
+    calibration_fraction: f64,
+    /// Object ids in the scene that a request may name (comma-separated cubes).
+    #[arg(long, default_value = DEFAULT_OBJECTS, value_delimiter = ',')]
+    objects: Vec<String>,
+}
+
+#[derive(clap::Args)]
+pub struct ClassifyArgs {
+    /// The request, in plain words.
+    request: String,
+    #[command(flatten)]
+    router: RouterArgs,
+    /// How many scores to show.
+    #[arg(long, default_value_t = 5)]
+    top: usize,
+}
+
+#[derive(clap::Args)]
+pub struct EvalLanguageArgs {
+    /// JSONL: {"text", "skill", "args"} | {"text", "plans"} | {"text", "ood": true}.
+    #[arg(long)]
+    data: PathBuf,
+    #[command(flatten)]
+    router: RouterArgs,
+    /// Confusion-matrix heat map (default: `$DROM_HOME/eval/language_confusion.png`).
+    #[arg(long)]
+    png: Option<PathBuf>,
+}
+
+struct Language {
+    skills: SkillSet,
+    encoder: Encoder,
+    router: Router,
+    objects: Vec<String>,
+}
+
+fn prepare(cli: &Cli, args: &RouterArgs) -> anyhow::Result<Language> {
+    let loaded = load(cli)?;
+    if !cli.json {
+        print_errors(&loaded);
+    }
+    let home = drom_home();
+    let device = burn::prelude::Device::flex();
+    let encoder = Encoder::load(&default_model_dir(&home), &device)?;
+    let options = ConformalOptions {
+        alpha: args.alpha,
+        seed: args.seed,
+        leave_one_out: args.leave_one_out,
+        calibration_fraction: args.calibration_fraction,
+        ..ConformalOptions::default()
+    };
+    let router = router_for(&loaded.skills.skills, &encoder, &home, &options)?;
+    Ok(Language {
+        skills: loaded.skills,
+        encoder,
+        router,
+        objects: args.objects.clone(),
+    })
+}
+
+/// A routed request with its argument.
+struct Classified {
+    routing: Routing,
+    args: BTreeMap<String, Argument>,
+}
+
+impl Language {
+    fn classify(&self, text: &str) -> anyhow::Result<Classified> {
+        let embedding = self
+            .encoder
+            .encode(&[text])?
+            .into_iter()
+            .next()
+            .ok_or_else(|| anyhow!("no embedding"))?;
+        let routing = self.router.route(&embedding);
+        let mut args = BTreeMap::new();
+        if let Decision::Skill { skill } = &routing.decision
+            && let Some(skill) = self.skills.get(skill)
+        {
+            for slot in skill
+                .spec
+                .objects
+                .iter()
+                .filter(|o| o.role == SlotRole::Parameter)
+            {
+                // A parameter called `target` is where the held object goes ("on the blue one").
+                args.insert(
+                    slot.name.clone(),
+                    extract_argument(text, &self.objects, slot.name == "target"),
+                );
+            }
+        }
+        Ok(Classified { routing, args })
+    }
+}
+
+fn args_json(args: &BTreeMap<String, Argument>) -> serde_json::Value {
+    json!(
+        args.iter()
+            .map(|(k, v)| (k.clone(), json!(v)))
+            .collect::<serde_json::Map<_, _>>()
+    )
+}
+
+pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
+    let language = prepare(cli, &args.router)?;
+    let started = std::time::Instant::now();
+    let result = language.classify(&args.request)?;
+    let elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
+    if cli.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &json!({"request": args.request, "decision": result.routing.decision, "set": result.routing.set, "args": args_json(&result.args), "candidates": result.routing.candidates, "elapsed_ms": elapsed_ms})
+            )?
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    match &result.routing.decision {
+        Decision::Skill { skill } => println!("route: skill `{skill}`"),
+        Decision::Planner { reason } => println!(
+            "route: planner ({})",
+            match reason {
+                drom_language::PlannerReason::NoSkillFits =>
+                    "no skill fits: out of scope or a multi-step task",
+                drom_language::PlannerReason::Ambiguous => "ambiguous: several skills fit",
+            }
+        ),
+    }
+    println!("prediction set: {{{}}}", result.routing.set.join(", "));
+    for (name, argument) in &result.args {
+        match argument {
+            Argument::Found(id) => println!("argument {name}: {id}"),
+            Argument::Missing => println!(
+                "argument {name}: MISSING (name one of: {})",
+                language.objects.join(", ")
+            ),
+            Argument::Ambiguous(ids) => {
+                println!("argument {name}: AMBIGUOUS ({} are named)", ids.join(", "))
+            }
+        }
+    }
+    println!("{:<16} {:>7} {:>9}", "skill", "score", "threshold");
+    for c in result.routing.candidates.iter().take(args.top) {
+        println!(
+            "{:<16} {:>7.4} {:>9.4}{}",
+            c.skill,
+            c.score,
+            c.threshold,
+            if c.in_set { "  in set" } else { "" }
+        );
+    }
+    println!("({elapsed_ms:.1} ms)");
+    Ok(ExitCode::SUCCESS)
+}
+
+/// One line of an evaluation file.
+enum Gold {
+    Skill {
+        skill: String,
+        args: BTreeMap<String, String>,
+    },
+    Task,
+    Ood,
+}
+
+fn parse_line(line: &str, number: usize, path: &std::path::Path) -> anyhow::Result<(String, Gold)> {
+    let value: serde_json::Value = serde_json::from_str(line)
+        .with_context(|| format!("{}:{number}: not JSON", path.display()))?;
+    let text = value["text"]
+        .as_str()
+        .ok_or_else(|| anyhow!("{}:{number}: `text`: expected a string", path.display()))?
+        .to_string();
+    let gold = if let Some(skill) = value["skill"].as_str() {
+        let args = value["args"]
+            .as_object()
+            .map(|m| {
+                m.iter()
+                    .filter_map(|(k, v)| v.as_str().map(|s| (k.clone(), s.to_string())))
+                    .collect()
+            })
+            .unwrap_or_default();
+        Gold::Skill {
+            skill: skill.to_string(),
+            args,
+        }
+    } else if value.get("plans").is_some() {
+        Gold::Task
+    } else if value["ood"].as_bool() == Some(true) {
+        Gold::Ood
+    } else {
+        anyhow::bail!(
+            "{}:{number}: expected `skill`, `plans` or `\"ood\": true`",
+            path.display()
+        );
+    };
+    Ok((text, gold))
+}
+
+pub fn eval(cli: &Cli, args: &EvalLanguageArgs) -> anyhow::Result<ExitCode> {
+    let text = std::fs::read_to_string(&args.data)
+        .with_context(|| format!("cannot read {}", args.data.display()))?;
+    let mut lines = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if !line.trim().is_empty() {
+            lines.push(parse_line(line, i + 1, &args.data)?);
+        }
+    }
+    let language = prepare(cli, &args.router)?;
+    for (_, gold) in &lines {
+        if let Gold::Skill { skill, .. } = gold
+            && language.skills.get(skill).is_none()
+        {
+            anyhow::bail!(
+                "{}: names skill `{skill}`, which is not loaded",
+                args.data.display()
+            );
+        }
+    }
+    let skill_ids: Vec<String> = language
+        .skills
+        .skills
+        .iter()
+        .map(|s| s.spec.id.0.clone())
+        .collect();
+    let started = std::time::Instant::now();
+    let mut records = Vec::with_capacity(lines.len());
+    // kind -> [empty, singleton, several]; per-kind [right, total].
+    let mut set_sizes: BTreeMap<&str, [usize; 3]> = BTreeMap::new();
+    let mut routing_right: BTreeMap<&str, [usize; 2]> = BTreeMap::new();
+    let mut confusion: BTreeMap<(String, String), usize> = BTreeMap::new();
+    let (mut tp, mut fp, mut fn_) = (
+        BTreeMap::<String, usize>::new(),
+        BTreeMap::<String, usize>::new(),
+        BTreeMap::<String, usize>::new(),
+    );
+    for (text, gold) in &lines {
+        let result = language.classify(text)?;
+        let kind = match gold {
+            Gold::Skill { .. } => "skill",
+            Gold::Task => "task",
+            Gold::Ood => "ood",
+        };
+        let size_idx = match result.routing.set.len() {
+            0 => 0,
+            1 => 1,
+            _ => 2,
+        };
+        set_sizes.entry(kind).or_default()[size_idx] += 1;
+        let predicted = match &result.routing.decision {
+            Decision::Skill { skill } => skill.clone(),
+            Decision::Planner { .. } => "planner".to_string(),
+        };
+        let gold_label = match gold {
+            Gold::Skill { skill, .. } => skill.clone(),
+            Gold::Task => "task".into(),
+            Gold::Ood => "ood".into(),
+        };
+        *confusion
+            .entry((gold_label.clone(), predicted.clone()))
+            .or_default() += 1;
+        let right = match gold {
+            Gold::Skill {
+                skill,
+                args: gold_args,
+            } => predicted == *skill && args_match(&result.args, gold_args),
+            Gold::Task | Gold::Ood => predicted == "planner",
+        };
+        let tally = routing_right.entry(kind).or_default();
+        tally[0] += usize::from(right);
+        tally[1] += 1;
+        if predicted != "planner" {
+            if predicted == gold_label {
+                *tp.entry(predicted.clone()).or_default() += 1;
+            } else {
+                *fp.entry(predicted.clone()).or_default() += 1;
+            }
+        }
+        if matches!(gold, Gold::Skill { .. }) && predicted != gold_label {
+            *fn_.entry(gold_label.clone()).or_default() += 1;
+        }
+        let route = match &result.routing.decision {
+            Decision::Skill { skill } => {
+                json!({"route": "skill", "skill": skill, "args": args_json(&result.args)})
+            }
+            Decision::Planner { reason } => json!({"route": "planner", "reason": reason}),
+        };
+        records.push(json!({"text": text, "kind": kind, "decision": route, "set": result.routing.set, "right": right}));
+    }
+    let elapsed = started.elapsed().as_secs_f64();
+
+    let per_skill: Vec<serde_json::Value> = skill_ids
+        .iter()
+        .filter(|id| lines.iter().any(|(_, g)| matches!(g, Gold::Skill { skill, .. } if skill == *id)))
+        .map(|id| {
+            let (t, f, n) = (tp.get(id).copied().unwrap_or(0) as f64, fp.get(id).copied().unwrap_or(0) as f64, fn_.get(id).copied().unwrap_or(0) as f64);
+            let precision = if t + f > 0.0 { t / (t + f) } else { 0.0 };
+            let recall = if t + n > 0.0 { t / (t + n) } else { 0.0 };
+            let f1 = if precision + recall > 0.0 { 2.0 * precision * recall / (precision + recall) } else { 0.0 };
+            json!({"skill": id, "precision": precision, "recall": recall, "f1": f1, "support": t + n})
+        })
+        .collect();
+    let total_right: usize = routing_right.values().map(|v| v[0]).sum();
+    let total: usize = routing_right.values().map(|v| v[1]).sum();
+    let mut rows: Vec<String> = skill_ids
+        .iter()
+        .filter(|id| confusion.keys().any(|(g, _)| g == *id))
+        .cloned()
+        .collect();
+    rows.extend(
+        ["task", "ood"]
+            .iter()
+            .filter(|k| confusion.keys().any(|(g, _)| g == *k))
+            .map(|k| k.to_string()),
+    );
+    let mut cols: Vec<String> = skill_ids.clone();
+    cols.push("planner".into());
+    let png = args
+        .png
+        .clone()
+        .unwrap_or_else(|| drom_home().join("eval").join("language_confusion.png"));
+    crate::heatmap::draw(
+        &png,
+        "language routing: gold (rows) vs decision (columns)",
+        &rows,
+        &cols,
+        &|r, c| {
+            confusion
+                .get(&(r.to_string(), c.to_string()))
+                .copied()
+                .unwrap_or(0)
+        },
+    )
+    .map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
+
+    if cli.json {
+        let sizes: serde_json::Map<String, serde_json::Value> = set_sizes
+            .iter()
+            .map(|(k, v)| {
+                (
+                    k.to_string(),
+                    json!({"empty": v[0], "singleton": v[1], "several": v[2]}),
+                )
+            })
+            .collect();
+        let accuracy: serde_json::Map<String, serde_json::Value> = routing_right.iter().map(|(k, v)| (k.to_string(), json!({"right": v[0], "total": v[1], "accuracy": v[0] as f64 / v[1].max(1) as f64}))).collect();
+        let matrix: Vec<serde_json::Value> = confusion
+            .iter()
+            .map(|((g, p), n)| json!({"gold": g, "decision": p, "count": n}))
+            .collect();
+        println!(
+            "{}",
+            serde_json::to_string_pretty(
+                &json!({"per_skill": per_skill, "set_sizes": sizes, "routing": accuracy, "overall_accuracy": total_right as f64 / total.max(1) as f64, "confusion": matrix, "png": png, "records": records, "elapsed_s": elapsed})
+            )?
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    println!(
+        "{:<16} {:>9} {:>7} {:>6} {:>8}",
+        "skill", "precision", "recall", "f1", "support"
+    );
+    for row in &per_skill {
+        println!(
+            "{:<16} {:>8.1}% {:>6.1}% {:>5.1}% {:>8}",
+            row["skill"].as_str().unwrap_or(""),
+            100.0 * row["precision"].as_f64().unwrap_or(0.0),
+            100.0 * row["recall"].as_f64().unwrap_or(0.0),
+            100.0 * row["f1"].as_f64().unwrap_or(0.0),
+            row["support"]
+        );
+    }
+    println!();
+    println!(
+        "{:<6} {:>6} {:>14} {:>14} {:>14}",
+        "kind", "total", "empty", "singleton", "several"
+    );
+    for (kind, sizes) in &set_sizes {
+        let n: usize = sizes.iter().sum();
+        let pct = |v: usize| format!("{v} ({:.1}%)", 100.0 * v as f64 / n.max(1) as f64);
+        println!(
+            "{kind:<6} {n:>6} {:>14} {:>14} {:>14}",
+            pct(sizes[0]),
+            pct(sizes[1]),
+            pct(sizes[2])
+        );
+    }
+    println!();
+    for (kind, [right, n]) in &routing_right {
+        println!(
+            "routing accuracy, {kind}: {right}/{n} = {:.1}%",
+            100.0 * *right as f64 / (*n).max(1) as f64
+        );
+    }
+    println!(
+        "routing accuracy, overall: {total_right}/{total} = {:.1}%",
+        100.0 * total_right as f64 / total.max(1) as f64
+    );
+    println!(
+        "confusion matrix: {} ({} requests in {elapsed:.1} s)",
+        png.display(),
+        lines.len()
+    );
+    Ok(ExitCode::SUCCESS)
+}
+
+/// A single-skill request is right only with the right argument. Gold files may name the
+/// argument `object` whatever the parameter is called (the plan schema's name).
+fn args_match(found: &BTreeMap<String, Argument>, gold: &BTreeMap<String, String>) -> bool {
+    found.iter().all(|(name, argument)| {
+        let wanted = gold.get(name).or_else(|| {
+            if found.len() == 1 {
+                gold.get("object")
+            } else {
+                None
+            }
+        });
+        match (argument, wanted) {
+            (Argument::Found(id), Some(w)) => id == w,
+            (Argument::Found(_), None) => gold.is_empty(),
+            (_, _) => false,
+        }
+    })
+}

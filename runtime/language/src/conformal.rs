@@ -1,0 +1,468 @@
+//! Clustered conformal prediction (Ding et al. 2023) over skills, as the paper routes.
+//!
+//! Each skill's utterances are split (seeded) into an *example* set and a held-back
+//! *calibration* set. The nonconformity score of a text for a skill is
+//! `1 − max cos(text, example)` over that skill's examples; calibration utterances give
+//! each skill a score distribution. Skills are clustered by the quantiles of those
+//! distributions (k-means on quantile vectors; skills with too few calibration scores
+//! share a "null" cluster that uses every score), and every skill takes its cluster's
+//! conformal quantile at level α, finite-sample corrected, as its threshold. A query's
+//! prediction set holds every skill whose score is within its threshold.
+
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+
+use crate::{Embedding, LanguageError, cosine};
+
+/// Quantile levels that describe a score distribution for clustering.
+const CLUSTER_LEVELS: [f64; 5] = [0.5, 0.6, 0.7, 0.8, 0.9];
+const KMEANS_ITERATIONS: usize = 100;
+
+/// Calibration settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConformalOptions {
+    /// Miscoverage level α: an in-scope request misses its skill's set with probability
+    /// at most α (on exchangeable data).
+    pub alpha: f64,
+    /// Share of each skill's utterances held back for calibration.
+    pub calibration_fraction: f64,
+    /// Seed of the split and of k-means.
+    pub seed: u64,
+    /// Skills with fewer calibration scores than this go to the null cluster.
+    pub min_calibration: usize,
+    /// Number of clusters; `None` picks `round(sqrt(eligible skills))`.
+    pub n_clusters: Option<usize>,
+    /// Score every utterance against all the skill's others (jackknife) and keep every
+    /// utterance as an example, instead of a held-back split.
+    pub leave_one_out: bool,
+}
+
+impl Default for ConformalOptions {
+    fn default() -> Self {
+        ConformalOptions {
+            alpha: 0.1,
+            calibration_fraction: 0.4,
+            seed: 0,
+            min_calibration: 5,
+            n_clusters: None,
+            leave_one_out: false,
+        }
+    }
+}
+
+/// One skill in the router.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RouterSkill {
+    /// The skill id.
+    pub id: String,
+    /// Embeddings a query is compared with.
+    pub examples: Vec<Embedding>,
+    /// Scores of the held-back utterances.
+    pub calibration_scores: Vec<f64>,
+    /// Its cluster, `None` for the null cluster.
+    pub cluster: Option<usize>,
+    /// Its threshold λ_k: a query scoring at most this is in the set.
+    pub threshold: f64,
+}
+
+/// A calibrated router.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Router {
+    /// α it was calibrated at.
+    pub alpha: f64,
+    /// The skills, in the order given.
+    pub skills: Vec<RouterSkill>,
+}
+
+/// One skill's verdict on a query.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Candidate {
+    /// The skill.
+    pub skill: String,
+    /// The query's nonconformity score for it.
+    pub score: f64,
+    /// The skill's threshold.
+    pub threshold: f64,
+    /// `score <= threshold`.
+    pub in_set: bool,
+}
+
+/// Where a request goes.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[serde(tag = "route", rename_all = "snake_case")]
+pub enum Decision {
+    /// Exactly one skill fits.
+    Skill {
+        /// The skill.
+        skill: String,
+    },
+    /// The planner decides: no skill fits (out of scope or a multi-step task) or
+    /// several do (ambiguous).
+    Planner {
+        /// Why.
+        reason: PlannerReason,
+    },
+}
+
+/// Why a request goes to the planner.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PlannerReason {
+    /// The prediction set is empty.
+    NoSkillFits,
+    /// The prediction set has several skills.
+    Ambiguous,
+}
+
+/// A routed query: the set, every score against its threshold, the decision.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Routing {
+    /// Skills in the prediction set, best score first.
+    pub set: Vec<String>,
+    /// Every skill, best score first.
+    pub candidates: Vec<Candidate>,
+    /// The decision.
+    pub decision: Decision,
+}
+
+/// Calibrates a router from every skill's utterance embeddings.
+pub fn calibrate(
+    skills: &[(String, Vec<Embedding>)],
+    options: &ConformalOptions,
+) -> Result<Router, LanguageError> {
+    let mut router_skills = Vec::with_capacity(skills.len());
+    for (id, embeddings) in skills {
+        let n = embeddings.len();
+        if n < 2 {
+            return Err(LanguageError::TooFewUtterances {
+                skill: id.clone(),
+                n,
+                min: 2,
+            });
+        }
+        let n_calibration =
+            ((n as f64 * options.calibration_fraction).round() as usize).clamp(1, n - 1);
+        let mut order: Vec<usize> = (0..n).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(options.seed ^ fnv(id));
+        for i in (1..n).rev() {
+            order.swap(i, rng.random_range(0..=i));
+        }
+        let (examples, calibration_scores): (Vec<Embedding>, Vec<f64>) = if options.leave_one_out {
+            let scores = (0..n)
+                .map(|i| {
+                    1.0 - f64::from(
+                        embeddings
+                            .iter()
+                            .enumerate()
+                            .filter(|(j, _)| *j != i)
+                            .map(|(_, e)| cosine(&embeddings[i], e))
+                            .fold(f32::NEG_INFINITY, f32::max),
+                    )
+                })
+                .collect();
+            (embeddings.clone(), scores)
+        } else {
+            let examples: Vec<Embedding> = order[n_calibration..]
+                .iter()
+                .map(|&i| embeddings[i].clone())
+                .collect();
+            let scores = order[..n_calibration]
+                .iter()
+                .map(|&i| score(&embeddings[i], &examples))
+                .collect();
+            (examples, scores)
+        };
+        router_skills.push(RouterSkill {
+            id: id.clone(),
+            examples,
+            calibration_scores,
+            cluster: None,
+            threshold: 0.0,
+        });
+    }
+    assign_thresholds(&mut router_skills, options);
+    Ok(Router {
+        alpha: options.alpha,
+        skills: router_skills,
+    })
+}
+
+/// `1 − max cos(query, example)`.
+pub fn score(query: &[f32], examples: &[Embedding]) -> f64 {
+    let best = examples
+        .iter()
+        .map(|e| cosine(query, e))
+        .fold(f32::NEG_INFINITY, f32::max);
+    1.0 - f64::from(best)
+}
+
+impl Router {
+    /// The prediction set of a query embedding and where it routes.
+    pub fn route(&self, query: &[f32]) -> Routing {
+        let mut candidates: Vec<Candidate> = self
+            .skills
+            .iter()
+            .map(|s| {
+                let score = score(query, &s.examples);
+                Candidate {
+                    skill: s.id.clone(),
+                    score,
+                    threshold: s.threshold,
+                    in_set: score <= s.threshold,
+                }
+            })
+            .collect();
+        candidates.sort_by(|a, b| a.score.total_cmp(&b.score));
+        let set: Vec<String> = candidates
+            .iter()
+            .filter(|c| c.in_set)
+            .map(|c| c.skill.clone())
+            .collect();
+        let decision = match set.as_slice() {
+            [one] => Decision::Skill { skill: one.clone() },
+            [] => Decision::Planner {
+                reason: PlannerReason::NoSkillFits,
+            },
+            _ => Decision::Planner {
+                reason: PlannerReason::Ambiguous,
+            },
+        };
+        Routing {
+            set,
+            candidates,
+            decision,
+        }
+    }
+}
+
+/// The conformal quantile: the ⌈(n+1)(1−α)⌉-th smallest score. When that rank exceeds
+/// `n` (too few scores for the level) the largest score is used.
+pub fn conformal_quantile(scores: &[f64], alpha: f64) -> f64 {
+    let mut sorted = scores.to_vec();
+    sorted.sort_by(f64::total_cmp);
+    let n = sorted.len();
+    if n == 0 {
+        return 0.0;
+    }
+    let rank = ((n as f64 + 1.0) * (1.0 - alpha)).ceil() as usize;
+    sorted[rank.clamp(1, n) - 1]
+}
+
+fn empirical_quantile(sorted: &[f64], level: f64) -> f64 {
+    let idx = ((sorted.len() as f64 - 1.0) * level).round() as usize;
+    sorted[idx.min(sorted.len() - 1)]
+}
+
+fn assign_thresholds(skills: &mut [RouterSkill], options: &ConformalOptions) {
+    let eligible: Vec<usize> = (0..skills.len())
+        .filter(|&i| skills[i].calibration_scores.len() >= options.min_calibration)
+        .collect();
+    let features: Vec<[f64; 5]> = eligible
+        .iter()
+        .map(|&i| {
+            let mut sorted = skills[i].calibration_scores.clone();
+            sorted.sort_by(f64::total_cmp);
+            CLUSTER_LEVELS.map(|level| empirical_quantile(&sorted, level))
+        })
+        .collect();
+    let k = options
+        .n_clusters
+        .unwrap_or_else(|| (eligible.len() as f64).sqrt().round() as usize)
+        .clamp(1, eligible.len().max(1));
+    let labels = kmeans(&features, k, options.seed);
+    for (&skill, &label) in eligible.iter().zip(&labels) {
+        skills[skill].cluster = Some(label);
+    }
+    let all_scores: Vec<f64> = skills
+        .iter()
+        .flat_map(|s| s.calibration_scores.iter().copied())
+        .collect();
+    let null_threshold = conformal_quantile(&all_scores, options.alpha);
+    let cluster_thresholds: Vec<f64> = (0..k)
+        .map(|c| {
+            let pooled: Vec<f64> = skills
+                .iter()
+                .filter(|s| s.cluster == Some(c))
+                .flat_map(|s| s.calibration_scores.iter().copied())
+                .collect();
+            conformal_quantile(&pooled, options.alpha)
+        })
+        .collect();
+    for skill in skills.iter_mut() {
+        skill.threshold = match skill.cluster {
+            Some(c) => cluster_thresholds[c],
+            None => null_threshold,
+        };
+    }
+}
+
+/// Lloyd's k-means with k-means++ seeding; deterministic for a seed.
+fn kmeans(points: &[[f64; 5]], k: usize, seed: u64) -> Vec<usize> {
+    if points.is_empty() {
+        return Vec::new();
+    }
+    let dist =
+        |a: &[f64; 5], b: &[f64; 5]| a.iter().zip(b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>();
+    let mut rng = ChaCha8Rng::seed_from_u64(seed);
+    let mut centers = vec![points[rng.random_range(0..points.len())]];
+    while centers.len() < k {
+        let weights: Vec<f64> = points
+            .iter()
+            .map(|p| {
+                centers
+                    .iter()
+                    .map(|c| dist(p, c))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        let total: f64 = weights.iter().sum();
+        if total <= 0.0 {
+            break;
+        }
+        let mut pick = rng.random_range(0.0..total);
+        let mut chosen = points.len() - 1;
+        for (i, w) in weights.iter().enumerate() {
+            if pick < *w {
+                chosen = i;
+                break;
+            }
+            pick -= w;
+        }
+        centers.push(points[chosen]);
+    }
+    let mut labels = vec![0usize; points.len()];
+    for _ in 0..KMEANS_ITERATIONS {
+        let mut changed = false;
+        for (i, p) in points.iter().enumerate() {
+            let best = (0..centers.len())
+                .min_by(|&a, &b| dist(p, &centers[a]).total_cmp(&dist(p, &centers[b])))
+                .unwrap_or(0);
+            changed |= labels[i] != best;
+            labels[i] = best;
+        }
+        for (c, center) in centers.iter_mut().enumerate() {
+            let members: Vec<&[f64; 5]> = points
+                .iter()
+                .zip(&labels)
+                .filter(|(_, l)| **l == c)
+                .map(|(p, _)| p)
+                .collect();
+            if !members.is_empty() {
+                *center = std::array::from_fn(|d| {
+                    members.iter().map(|m| m[d]).sum::<f64>() / members.len() as f64
+                });
+            }
+        }
+        if !changed {
+            break;
+        }
+    }
+    labels
+}
+
+fn fnv(text: &str) -> u64 {
+    text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3)
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Unit vectors scattered around a class centre: a synthetic labelled set.
+    fn sample(rng: &mut ChaCha8Rng, centre: &[f32], spread: f32) -> Embedding {
+        let v: Vec<f32> = centre
+            .iter()
+            .map(|c| c + spread * rng.random_range(-1.0f32..1.0))
+            .collect();
+        let norm = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+        v.into_iter().map(|x| x / norm).collect()
+    }
+
+    fn centres(rng: &mut ChaCha8Rng, n: usize, dim: usize) -> Vec<Embedding> {
+        (0..n).map(|_| sample(rng, &vec![0.0; dim], 1.0)).collect()
+    }
+
+    #[test]
+    fn empirical_coverage_is_at_least_one_minus_alpha() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let dim = 32;
+        let classes = centres(&mut rng, 8, dim);
+        // Classes differ in spread so that clustering has something to find.
+        let spreads: Vec<f32> = (0..8).map(|i| 0.08 + 0.03 * (i % 3) as f32).collect();
+        let training: Vec<(String, Vec<Embedding>)> = classes
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                (
+                    format!("s{i}"),
+                    (0..60).map(|_| sample(&mut rng, c, spreads[i])).collect(),
+                )
+            })
+            .collect();
+        let options = ConformalOptions::default();
+        let router = calibrate(&training, &options).unwrap();
+        let (mut covered, mut total) = (0usize, 0usize);
+        for (i, c) in classes.iter().enumerate() {
+            for _ in 0..400 {
+                let routing = router.route(&sample(&mut rng, c, spreads[i]));
+                covered += usize::from(routing.set.contains(&format!("s{i}")));
+                total += 1;
+            }
+        }
+        let coverage = covered as f64 / total as f64;
+        assert!(
+            coverage >= 1.0 - options.alpha - 0.03,
+            "coverage {coverage}"
+        );
+        assert!(router.skills.iter().any(|s| s.cluster.is_some()));
+    }
+
+    #[test]
+    fn far_queries_get_an_empty_set_and_close_ones_a_singleton() {
+        let mut rng = ChaCha8Rng::seed_from_u64(2);
+        let classes = centres(&mut rng, 3, 16);
+        let training: Vec<(String, Vec<Embedding>)> = classes
+            .iter()
+            .enumerate()
+            .map(|(i, c)| {
+                (
+                    format!("s{i}"),
+                    (0..30).map(|_| sample(&mut rng, c, 0.05)).collect(),
+                )
+            })
+            .collect();
+        let router = calibrate(&training, &ConformalOptions::default()).unwrap();
+        let far: Embedding = classes[0].iter().map(|x| -x).collect();
+        assert_eq!(
+            router.route(&far).decision,
+            Decision::Planner {
+                reason: PlannerReason::NoSkillFits
+            }
+        );
+        assert_eq!(
+            router.route(&classes[1]).decision,
+            Decision::Skill { skill: "s1".into() }
+        );
+    }
+
+    #[test]
+    fn conformal_quantile_is_finite_sample_corrected() {
+        let scores: Vec<f64> = (1..=9).map(f64::from).collect();
+        // ⌈(9 + 1)(1 − 0.1)⌉ = 9: the largest; at α = 0.5, ⌈5⌉ = 5.
+        assert_eq!(conformal_quantile(&scores, 0.1), 9.0);
+        assert_eq!(conformal_quantile(&scores, 0.5), 5.0);
+    }
+
+    #[test]
+    fn a_skill_with_one_utterance_is_refused_by_name() {
+        let err = calibrate(
+            &[("wave".into(), vec![vec![1.0, 0.0]])],
+            &ConformalOptions::default(),
+        )
+        .unwrap_err();
+        assert!(err.to_string().contains("`wave` has 1 utterance"), "{err}");
+    }
+}

@@ -1,0 +1,83 @@
+//! Embedding the skills' utterances (cached by content hash) and calibrating on them.
+
+use std::path::{Path, PathBuf};
+
+use drom_core::skill::Skill;
+use sha2::{Digest, Sha256};
+
+use crate::{ConformalOptions, Embedding, Encoder, LanguageError, Router, calibrate};
+
+/// Sentences embedded per forward pass when calibrating.
+const BATCH: usize = 32;
+
+/// Each skill's utterance embeddings, from `cache_dir` when the utterances are unchanged
+/// (the file name carries a hash of the model and the text), else computed and stored.
+pub fn embed_utterances(
+    skills: &[Skill],
+    encoder: &Encoder,
+    cache_dir: &Path,
+) -> Result<Vec<(String, Vec<Embedding>)>, LanguageError> {
+    let dir = cache_dir.join("language").join("utterances");
+    let mut out = Vec::with_capacity(skills.len());
+    for skill in skills {
+        let id = skill.spec.id.0.clone();
+        let path = cache_path(&dir, &id, &skill.utterances);
+        let cached: Option<Vec<Embedding>> = std::fs::read(&path)
+            .ok()
+            .and_then(|b| serde_json::from_slice(&b).ok())
+            .filter(|e: &Vec<Embedding>| e.len() == skill.utterances.len());
+        let embeddings = match cached {
+            Some(embeddings) => embeddings,
+            None => {
+                let texts: Vec<&str> = skill.utterances.iter().map(String::as_str).collect();
+                let embeddings = encoder.encode_all(&texts, BATCH)?;
+                store(&path, &embeddings)?;
+                embeddings
+            }
+        };
+        out.push((id, embeddings));
+    }
+    Ok(out)
+}
+
+/// Embeds (or loads) every skill's utterances and calibrates a router on them.
+pub fn router_for(
+    skills: &[Skill],
+    encoder: &Encoder,
+    cache_dir: &Path,
+    options: &ConformalOptions,
+) -> Result<Router, LanguageError> {
+    calibrate(&embed_utterances(skills, encoder, cache_dir)?, options)
+}
+
+fn cache_path(dir: &Path, id: &str, utterances: &[String]) -> PathBuf {
+    let mut hasher = Sha256::new();
+    hasher.update(crate::encoder::MODEL_SHA256.as_bytes());
+    for u in utterances {
+        hasher.update(u.as_bytes());
+        hasher.update([0u8]);
+    }
+    let key: String = hasher
+        .finalize()
+        .iter()
+        .take(8)
+        .map(|b| format!("{b:02x}"))
+        .collect();
+    dir.join(format!("{id}-{key}.json"))
+}
+
+fn store(path: &Path, embeddings: &[Embedding]) -> Result<(), LanguageError> {
+    let io = |action, source| LanguageError::Io {
+        path: path.to_path_buf(),
+        action,
+        source,
+    };
+    if let Some(dir) = path.parent() {
+        std::fs::create_dir_all(dir).map_err(|e| io("cannot create folder", e))?;
+    }
+    let bytes = serde_json::to_vec(embeddings)
+        .map_err(|e| io("cannot serialise", std::io::Error::other(e)))?;
+    let tmp = path.with_extension(format!("json.{}.tmp", std::process::id()));
+    std::fs::write(&tmp, bytes).map_err(|e| io("cannot write", e))?;
+    std::fs::rename(&tmp, path).map_err(|e| io("cannot rename into place", e))
+}
