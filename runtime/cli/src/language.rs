@@ -31,6 +31,9 @@ pub struct RouterArgs {
     /// Calibrate leave-one-out over all utterances instead of a held-back split.
     #[arg(long)]
     leave_one_out: bool,
+    /// Number of k-means clusters of skills (default: round(sqrt(skills))).
+    #[arg(long)]
+    clusters: Option<usize>,
     /// Share of each skill's utterances held back for calibration.
     #[arg(long, default_value_t = 0.4)]
     calibration_fraction: f64,
@@ -82,6 +85,7 @@ fn prepare(cli: &Cli, args: &RouterArgs) -> anyhow::Result<Language> {
         seed: args.seed,
         leave_one_out: args.leave_one_out,
         calibration_fraction: args.calibration_fraction,
+        n_clusters: args.clusters,
         ..ConformalOptions::default()
     };
     let router = router_for(&loaded.skills.skills, &encoder, &home, &options)?;
