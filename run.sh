@@ -73,6 +73,11 @@ demo() {
     for dir in skills/*/; do
         [ -f "$dir/skill.yaml" ] && "$drom" plot --skill "$(basename "$dir")"
     done
+    say "routing requests through MiniLM + conformal prediction"
+    for request in "lift the green cube off the table" "press the push button" "put every cube in the drawer" "bake me a cake"; do
+        echo "\$ drom classify \"$request\""
+        "$drom" classify "$request" --top 3
+    done
     say "done: datasets in $DROM_HOME/datasets, plots in $DROM_HOME/plots"
 }
 

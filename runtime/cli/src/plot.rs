@@ -207,26 +207,29 @@ fn time_panel(
         .x_desc("normalised time")
         .label_style(("sans-serif", 13))
         .draw()?;
-    for curve in curves
-        .iter()
-        .filter(|c| !c.demo)
-        .chain(curves.iter().filter(|c| c.demo))
-    {
-        let style = if curve.demo {
-            curve.color.stroke_width(3)
-        } else {
-            curve.color.mix(0.45).stroke_width(1)
-        };
-        chart.draw_series(LineSeries::new(
-            curve
-                .t
-                .iter()
-                .zip(&curve.values)
-                .map(|(&t, w)| (t, value(&curve.values[0], w))),
-            style,
-        ))?;
+    for (curve, style) in demos_on_top(curves) {
+        let points = curve
+            .t
+            .iter()
+            .zip(&curve.values)
+            .map(|(&t, w)| (t, value(&curve.values[0], w)));
+        chart.draw_series(LineSeries::new(points, style))?;
     }
     Ok(())
+}
+
+/// Augmented curves first and thin, demos last and bold, so the demos stay visible.
+fn demos_on_top(curves: &[Curve]) -> impl Iterator<Item = (&Curve, ShapeStyle)> {
+    let augmented = curves
+        .iter()
+        .filter(|c| !c.demo)
+        .map(|c| (c, c.color.mix(0.45).stroke_width(1)));
+    augmented.chain(
+        curves
+            .iter()
+            .filter(|c| c.demo)
+            .map(|c| (c, c.color.stroke_width(3))),
+    )
 }
 
 fn plane_panel(
@@ -258,16 +261,7 @@ fn plane_panel(
         .y_desc("y (m)")
         .label_style(("sans-serif", 13))
         .draw()?;
-    for curve in curves
-        .iter()
-        .filter(|c| !c.demo)
-        .chain(curves.iter().filter(|c| c.demo))
-    {
-        let style = if curve.demo {
-            curve.color.stroke_width(3)
-        } else {
-            curve.color.mix(0.45).stroke_width(1)
-        };
+    for (curve, style) in demos_on_top(curves) {
         chart.draw_series(LineSeries::new(
             curve.values.iter().map(|w| (w[0], w[1])),
             style,
