@@ -26,6 +26,7 @@
 #![deny(missing_docs)]
 
 mod error;
+pub mod fs;
 pub mod hash;
 mod pose;
 pub mod robot;

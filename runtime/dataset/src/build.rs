@@ -10,7 +10,9 @@ use drom_dmp::{AugmentOptions, SkillSamples, augment_skill};
 use rayon::prelude::*;
 
 use crate::format::{Dataset, EntryManifest, Manifest, ManifestSkill, Rejected, read_dataset};
-use crate::{Cache, DatasetError, GENERATOR_VERSION, atomic_write};
+use drom_core::fs::atomic_write;
+
+use crate::{Cache, DatasetError, GENERATOR_VERSION};
 
 /// What to build.
 #[derive(Debug, Clone, PartialEq)]
@@ -404,5 +406,5 @@ fn assemble(manifest: &Manifest, cache: &Cache) -> Result<(), DatasetError> {
         path: cache.manifest_path(),
         problem: e.to_string(),
     })?;
-    atomic_write(&cache.manifest_path(), &json)
+    Ok(atomic_write(&cache.manifest_path(), &json)?)
 }

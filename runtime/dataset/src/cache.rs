@@ -1,7 +1,4 @@
-use std::io::Write;
 use std::path::{Path, PathBuf};
-
-use crate::DatasetError;
 
 /// The cache root: `DROM_HOME`, else the user's cache directory + `drom`, else `.drom`.
 pub fn drom_home() -> PathBuf {
@@ -49,34 +46,4 @@ impl Cache {
     pub fn manifest_path(&self) -> PathBuf {
         self.datasets_dir().join("manifest.json")
     }
-}
-
-/// Writes `bytes` to `path` atomically: a temporary file in the same folder, synced, then
-/// renamed over the target.
-pub fn atomic_write(path: &Path, bytes: &[u8]) -> Result<(), DatasetError> {
-    let dir = path.parent().unwrap_or(Path::new("."));
-    std::fs::create_dir_all(dir).map_err(|e| DatasetError::Io {
-        path: dir.to_path_buf(),
-        action: "cannot create folder",
-        source: e,
-    })?;
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
-    let io = |source, action| DatasetError::Io {
-        path: tmp.clone(),
-        action,
-        source,
-    };
-    let mut file = std::fs::File::create(&tmp).map_err(|e| io(e, "cannot create"))?;
-    file.write_all(bytes).map_err(|e| io(e, "cannot write"))?;
-    file.sync_all().map_err(|e| io(e, "cannot sync"))?;
-    drop(file);
-    std::fs::rename(&tmp, path).map_err(|e| DatasetError::Io {
-        path: path.to_path_buf(),
-        action: "cannot rename into place",
-        source: e,
-    })
 }

@@ -23,6 +23,9 @@ pub enum DatasetError {
         /// What is wrong with it.
         problem: String,
     },
+    /// Writing a file failed.
+    #[error(transparent)]
+    Core(#[from] drom_core::Error),
     /// Augmenting a skill failed.
     #[error("augmenting `{skill}` failed")]
     Augment {

@@ -225,7 +225,7 @@ mod tests {
             skill_index: vec![0, 4],
             demo_index: vec![1, 2],
         };
-        crate::atomic_write(&path, &dataset.to_bytes(&path).unwrap()).unwrap();
+        drom_core::fs::atomic_write(&path, &dataset.to_bytes(&path).unwrap()).unwrap();
         assert_eq!(read_dataset(&path).unwrap(), dataset);
         // Nothing but the target is left behind.
         assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);

@@ -34,7 +34,7 @@ mod error;
 mod format;
 
 pub use build::{BuildOptions, BuildReport, Combined, SkillOutcome, SkillReport, build};
-pub use cache::{Cache, atomic_write, drom_home};
+pub use cache::{Cache, drom_home};
 pub use error::DatasetError;
 pub use format::{Dataset, EntryManifest, Manifest, ManifestSkill, read_dataset};
 

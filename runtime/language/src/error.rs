@@ -44,6 +44,9 @@ pub enum LanguageError {
         #[source]
         source: std::io::Error,
     },
+    /// Writing a file failed.
+    #[error(transparent)]
+    Core(#[from] drom_core::Error),
     /// A skill has too few utterances to split into examples and calibration.
     #[error(
         "skill `{skill}` has {n} utterance(s); calibration needs at least {min} (examples and a held-back calibration split)"

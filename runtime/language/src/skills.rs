@@ -67,17 +67,10 @@ fn cache_path(dir: &Path, id: &str, utterances: &[String]) -> PathBuf {
 }
 
 fn store(path: &Path, embeddings: &[Embedding]) -> Result<(), LanguageError> {
-    let io = |action, source| LanguageError::Io {
+    let bytes = serde_json::to_vec(embeddings).map_err(|e| LanguageError::Io {
         path: path.to_path_buf(),
-        action,
-        source,
-    };
-    if let Some(dir) = path.parent() {
-        std::fs::create_dir_all(dir).map_err(|e| io("cannot create folder", e))?;
-    }
-    let bytes = serde_json::to_vec(embeddings)
-        .map_err(|e| io("cannot serialise", std::io::Error::other(e)))?;
-    let tmp = path.with_extension(format!("json.{}.tmp", std::process::id()));
-    std::fs::write(&tmp, bytes).map_err(|e| io("cannot write", e))?;
-    std::fs::rename(&tmp, path).map_err(|e| io("cannot rename into place", e))
+        action: "cannot serialise",
+        source: std::io::Error::other(e),
+    })?;
+    Ok(drom_core::fs::atomic_write(path, &bytes)?)
 }
