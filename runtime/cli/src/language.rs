@@ -240,18 +240,20 @@ pub fn eval(cli: &Cli, args: &EvalLanguageArgs) -> anyhow::Result<ExitCode> {
     let text = std::fs::read_to_string(&args.data)
         .with_context(|| format!("cannot read {}", args.data.display()))?;
     let mut lines = Vec::new();
+    let mut line_numbers = Vec::new();
     for (i, line) in text.lines().enumerate() {
         if !line.trim().is_empty() {
             lines.push(parse_line(line, i + 1, &args.data)?);
+            line_numbers.push(i + 1);
         }
     }
     let language = prepare(cli, &args.router)?;
-    for (_, gold) in &lines {
+    for ((_, gold), number) in lines.iter().zip(&line_numbers) {
         if let Gold::Skill { skill, .. } = gold
             && language.skills.get(skill).is_none()
         {
             anyhow::bail!(
-                "{}: names skill `{skill}`, which is not loaded",
+                "{}:{number}: `skill`: names skill `{skill}`, which is not loaded",
                 args.data.display()
             );
         }

@@ -8,16 +8,28 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
 }
 
-fn drom(home: &Path, skills: &Path, args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_drom"))
-        .args(args)
+/// `drom --skills SKILLS --robots <bundled>` with its own `DROM_HOME` and the model folder
+/// the README's set-up installs (the language commands need it).
+fn command(home: &Path, skills: &Path) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_drom"));
+    command
         .arg("--skills")
         .arg(skills)
         .arg("--robots")
         .arg(root().join("robots"))
-        .env("DROM_HOME", home)
-        .output()
-        .unwrap()
+        .env("DROM_HOME", home);
+    if std::env::var_os("DROM_MINILM_DIR").is_none() {
+        let user_home = PathBuf::from(std::env::var_os("HOME").unwrap_or_default());
+        command.env(
+            "DROM_MINILM_DIR",
+            user_home.join(".cache/drom/models/all-MiniLM-L6-v2"),
+        );
+    }
+    command
+}
+
+fn drom(home: &Path, skills: &Path, args: &[&str]) -> Output {
+    command(home, skills).args(args).output().unwrap()
 }
 
 fn text(bytes: &[u8]) -> String {
@@ -119,29 +131,12 @@ fn plot_writes_a_png() {
     );
 }
 
-/// The model folder the README's set-up installs; the language tests need it.
-fn with_model(command: &mut Command) -> &mut Command {
-    if std::env::var_os("DROM_MINILM_DIR").is_none() {
-        let home = PathBuf::from(std::env::var_os("HOME").unwrap_or_default());
-        command.env(
-            "DROM_MINILM_DIR",
-            home.join(".cache/drom/models/all-MiniLM-L6-v2"),
-        );
-    }
-    command
-}
-
 fn classify(home: &Path, request: &str) -> serde_json::Value {
-    let out = with_model(
-        Command::new(env!("CARGO_BIN_EXE_drom"))
-            .args(["classify", request, "--json", "--skills"])
-            .arg(root().join("skills"))
-            .arg("--robots")
-            .arg(root().join("robots"))
-            .env("DROM_HOME", home),
-    )
-    .output()
-    .unwrap();
+    let out = drom(
+        home,
+        &root().join("skills"),
+        &["classify", request, "--json"],
+    );
     assert!(out.status.success(), "{}", text(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap()
 }
@@ -179,20 +174,21 @@ fn eval_language_reports_one_record_per_line_in_order() {
         "{\"text\": \"bake a chocolate cake\", \"ood\": true}\n",
         "{\"text\": \"put the red cube on the blue one and then hide the green one in the drawer\", \"plans\": [[]]}\n",
     )).unwrap();
-    let out = with_model(
-        Command::new(env!("CARGO_BIN_EXE_drom"))
-            .args(["eval", "language", "--json", "--data"])
-            .arg(&data)
-            .arg("--png")
-            .arg(home.path().join("m.png"))
-            .arg("--skills")
-            .arg(root().join("skills"))
-            .arg("--robots")
-            .arg(root().join("robots"))
-            .env("DROM_HOME", home.path()),
-    )
-    .output()
-    .unwrap();
+    let png = home.path().join("m.png");
+    let skills = root().join("skills");
+    let out = drom(
+        home.path(),
+        &skills,
+        &[
+            "eval",
+            "language",
+            "--json",
+            "--data",
+            data.to_str().unwrap(),
+            "--png",
+            png.to_str().unwrap(),
+        ],
+    );
     assert!(out.status.success(), "{}", text(&out.stderr));
     let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let records = report["records"].as_array().unwrap();
@@ -200,24 +196,18 @@ fn eval_language_reports_one_record_per_line_in_order() {
     assert_eq!(records[0]["text"], "push the button in");
     assert_eq!(records[1]["decision"]["route"], "planner");
     assert_eq!(report["set_sizes"]["ood"]["empty"], 1);
-    assert!(home.path().join("m.png").exists());
+    assert!(png.exists());
 
     std::fs::write(&data, "{\"text\": \"juggle\", \"skill\": \"juggle\"}\n").unwrap();
-    let bad = with_model(
-        Command::new(env!("CARGO_BIN_EXE_drom"))
-            .args(["eval", "language", "--data"])
-            .arg(&data)
-            .arg("--skills")
-            .arg(root().join("skills"))
-            .arg("--robots")
-            .arg(root().join("robots"))
-            .env("DROM_HOME", home.path()),
-    )
-    .output()
-    .unwrap();
+    let bad = drom(
+        home.path(),
+        &skills,
+        &["eval", "language", "--data", data.to_str().unwrap()],
+    );
     assert!(!bad.status.success());
     assert!(
-        text(&bad.stderr).contains("names skill `juggle`, which is not loaded"),
+        text(&bad.stderr)
+            .contains("dev.jsonl:1: `skill`: names skill `juggle`, which is not loaded"),
         "{}",
         text(&bad.stderr)
     );
@@ -226,12 +216,8 @@ fn eval_language_reports_one_record_per_line_in_order() {
 #[test]
 fn classify_without_the_model_says_how_to_install_it() {
     let home = tempfile::tempdir().unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_drom"))
-        .args(["classify", "open the drawer", "--skills"])
-        .arg(root().join("skills"))
-        .arg("--robots")
-        .arg(root().join("robots"))
-        .env("DROM_HOME", home.path())
+    let out = command(home.path(), &root().join("skills"))
+        .args(["classify", "open the drawer"])
         .env("DROM_MINILM_DIR", home.path().join("nowhere"))
         .output()
         .unwrap();

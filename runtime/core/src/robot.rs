@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::yaml_lines::{Step, line_of};
-use crate::{Error, Location, Pose};
+use crate::yaml_lines::{Step, check_range};
+use crate::{Error, Pose};
 
 /// An axis-aligned box in the robot base frame, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -129,27 +129,10 @@ pub(crate) fn check_box(
 ) -> Result<Aabb, Error> {
     let axes = [("x", file.x), ("y", file.y), ("z", file.z)];
     for (name, [lo, hi]) in axes {
-        crate::skill::check_range(path, text, at, name, [lo, hi])?;
+        check_range(path, text, at, name, [lo, hi])?;
     }
     Ok(Aabb {
         min: [file.x[0], file.y[0], file.z[0]],
         max: [file.x[1], file.y[1], file.z[1]],
     })
-}
-
-pub(crate) fn field_location(path: &Path, text: &str, at: &[Step<'_>], field: &str) -> Location {
-    let mut steps = at.to_vec();
-    steps.push(Step::Key(field));
-    let dotted: Vec<String> = steps
-        .iter()
-        .map(|s| match s {
-            Step::Key(k) => k.to_string(),
-            Step::Index(i) => format!("[{i}]"),
-        })
-        .collect();
-    Location::at(
-        path,
-        line_of(text, &steps),
-        dotted.join(".").replace(".[", "["),
-    )
 }

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
-use crate::robot::{BoxFile, RobotSet, check_box, field_location};
-use crate::yaml_lines::{Step, line_of};
+use crate::robot::{BoxFile, RobotSet, check_box};
+use crate::yaml_lines::{Step, check_range, field_location, line_of};
 use crate::{Error, Location, ObjectPose, Pose};
 
 /// The id of a skill, the name of its folder (`pick_cube`).
@@ -466,8 +466,9 @@ struct DemoSidecarFile {
     via_s: Vec<f64>,
     #[serde(default)]
     ranges: BTreeMap<String, RangeFile>,
-    #[serde(default)]
-    note: Option<String>,
+    /// Free text for people; accepted so that it is not an unknown key, never read.
+    #[serde(default, rename = "note")]
+    _note: Option<String>,
 }
 
 #[derive(Deserialize)]
@@ -518,23 +519,6 @@ fn unknown_field_name(message: &str) -> Option<String> {
         .nth(1)
         .or_else(|| message.split("missing field `").nth(1))?;
     Some(rest.split('`').next()?.to_string())
-}
-
-pub(crate) fn check_range(
-    path: &Path,
-    text: &str,
-    at: &[Step<'_>],
-    name: &str,
-    [lo, hi]: [f64; 2],
-) -> Result<(), Error> {
-    if !lo.is_finite() || !hi.is_finite() || lo > hi {
-        return Err(Error::invalid(
-            field_location(path, text, at, name),
-            "[min, max] with min <= max",
-            format!("[{lo}, {hi}]"),
-        ));
-    }
-    Ok(())
 }
 
 fn check_positive(
@@ -851,7 +835,6 @@ pub fn load_demo(csv_path: &Path, spec: &SkillSpec) -> Result<Demo, Error> {
             "no such file",
         ));
     };
-    let _ = &sidecar.note;
 
     let mut objects = Vec::with_capacity(spec.objects.len());
     for slot in &spec.objects {

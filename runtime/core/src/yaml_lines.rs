@@ -2,6 +2,10 @@
 //! range with min > max, an unknown object name) can still name the line. serde_yaml
 //! reports positions only for errors it finds itself.
 
+use std::path::Path;
+
+use crate::{Error, Location};
+
 /// One step of a path into a YAML document.
 #[derive(Debug, Clone, Copy)]
 pub(crate) enum Step<'a> {
@@ -70,6 +74,42 @@ pub(crate) fn line_of(text: &str, path: &[Step<'_>]) -> Option<usize> {
         }
     }
     found
+}
+
+/// The location of `field` under the key path `at`, with its line where found.
+pub(crate) fn field_location(path: &Path, text: &str, at: &[Step<'_>], field: &str) -> Location {
+    let mut steps = at.to_vec();
+    steps.push(Step::Key(field));
+    let dotted: Vec<String> = steps
+        .iter()
+        .map(|s| match s {
+            Step::Key(k) => k.to_string(),
+            Step::Index(i) => format!("[{i}]"),
+        })
+        .collect();
+    Location::at(
+        path,
+        line_of(text, &steps),
+        dotted.join(".").replace(".[", "["),
+    )
+}
+
+/// Checks a `[min, max]` range found at `at.name`.
+pub(crate) fn check_range(
+    path: &Path,
+    text: &str,
+    at: &[Step<'_>],
+    name: &str,
+    [lo, hi]: [f64; 2],
+) -> Result<(), Error> {
+    if !lo.is_finite() || !hi.is_finite() || lo > hi {
+        return Err(Error::invalid(
+            field_location(path, text, at, name),
+            "[min, max] with min <= max",
+            format!("[{lo}, {hi}]"),
+        ));
+    }
+    Ok(())
 }
 
 #[cfg(test)]
