@@ -6,10 +6,14 @@
 //! drom plot --skill ID         PNG of a skill's demos and augmented trajectories
 //! drom classify "<request>"    route a request: one skill or the planner
 //! drom eval language --data F  routing quality on a labelled JSONL file
+//! drom train                   train the diffusion model on every skill's dataset
+//! drom generate --skill ID     sample and rank trajectories for a skill
+//! drom eval kinematic          generated vs DMP ground truth at held-out poses
 //! ```
 //! Every command takes `--skills DIR` and `--robots DIR` and honours `DROM_HOME`.
 
 mod augment;
+mod diffusion;
 mod heatmap;
 mod language;
 mod load;
@@ -51,6 +55,10 @@ enum Command {
     Plot(plot::Args),
     /// Route a request: one skill (with its argument) or the planner, and why.
     Classify(language::ClassifyArgs),
+    /// Train the diffusion model on every skill's cached dataset (augmenting what is missing).
+    Train(diffusion::TrainArgs),
+    /// Sample candidate trajectories for a skill, rank them, and plot them.
+    Generate(diffusion::GenerateArgs),
     /// Evaluate a part of the system on a labelled file.
     #[command(subcommand)]
     Eval(Eval),
@@ -60,6 +68,8 @@ enum Command {
 enum Eval {
     /// Routing quality on a JSONL file: per-skill P/R/F1, confusion matrix, set sizes, accuracy.
     Language(language::EvalLanguageArgs),
+    /// Generated trajectories vs DMP ground truth at held-out object poses, per skill.
+    Kinematic(diffusion::EvalKinematicArgs),
 }
 
 fn main() -> ExitCode {
@@ -77,6 +87,9 @@ fn main() -> ExitCode {
         Command::Plot(args) => plot::run(&cli, args),
         Command::Classify(args) => language::classify(&cli, args),
         Command::Eval(Eval::Language(args)) => language::eval(&cli, args),
+        Command::Eval(Eval::Kinematic(args)) => diffusion::eval_kinematic(&cli, args),
+        Command::Train(args) => diffusion::train_command(&cli, args),
+        Command::Generate(args) => diffusion::generate(&cli, args),
     };
     match result {
         Ok(code) => code,

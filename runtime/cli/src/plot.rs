@@ -27,15 +27,15 @@ pub struct Args {
     seed: u64,
 }
 
-/// One curve: time in [0, 1] and the waypoint values.
-struct Curve {
-    t: Vec<f64>,
-    values: Vec<[f64; 8]>,
-    color: RGBColor,
-    demo: bool,
+/// One curve: time in [0, 1] and the waypoint values; `demo` curves are drawn black, on top.
+pub(crate) struct Curve {
+    pub t: Vec<f64>,
+    pub values: Vec<[f64; 8]>,
+    pub color: RGBColor,
+    pub demo: bool,
 }
 
-const PALETTE: [RGBColor; 4] = [
+pub(crate) const PALETTE: [RGBColor; 4] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
     RGBColor(44, 160, 44),
@@ -153,7 +153,7 @@ type Value = fn(&[f64; 8], &[f64; 8]) -> f64;
 
 type Panel<'a> = DrawingArea<BitMapBackend<'a>, plotters::coord::Shift>;
 
-fn draw(
+pub(crate) fn draw(
     path: &std::path::Path,
     title: &str,
     curves: &[Curve],

@@ -8,7 +8,7 @@ const UNIT_NORM_TOLERANCE: f64 = 1e-3;
 
 /// One waypoint `[px, py, pz, qx, qy, qz, qw, g]`: metres, a unit quaternion, and the
 /// gripper command (`-1` open, `+1` closed), in the robot base frame.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct Waypoint(pub [f64; 8]);
 
 impl Waypoint {

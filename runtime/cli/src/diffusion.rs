@@ -1,0 +1,776 @@
+//! `drom train`, `drom generate` and `drom eval kinematic`: the diffusion model from the
+//! command line.
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow, bail};
+use burn::prelude::Device;
+use drom_core::skill::Skill;
+use drom_core::{DEFAULT_HORIZON, ObjectPose, Pose, Waypoint};
+use drom_dataset::{BuildOptions, Cache, Manifest, build, drom_home, read_dataset};
+use drom_diffusion::checkpoint::{self, CHECKPOINT_FORMAT, CheckpointManifest};
+use drom_diffusion::eval::{CaseResult, SkillReport, evaluate_case, summarize};
+use drom_diffusion::{
+    Config, DiffusionModel, EpochRecord, RankLimits, SkillConditioning, TrainObserver,
+    TrainOptions, TrainingSet, rank, train,
+};
+use drom_language::{Encoder, default_model_dir, embed_utterances};
+use indicatif::{ProgressBar, ProgressStyle};
+use plotters::prelude::*;
+use serde_json::json;
+
+use crate::Cli;
+use crate::load::{Loaded, load, print_errors};
+use crate::plot::{Curve, PALETTE, draw};
+
+#[derive(clap::Args, Clone)]
+pub struct ModelArgs {
+    /// Checkpoint directory (default: `$DROM_HOME/models/diffusion/default`).
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// Compute device: `cpu`, or `wgpu` (in a build with `--features wgpu`).
+    #[arg(long, default_value = "cpu")]
+    device: String,
+}
+
+impl ModelArgs {
+    fn dir(&self) -> PathBuf {
+        self.model
+            .clone()
+            .unwrap_or_else(|| drom_home().join("models").join("diffusion").join("default"))
+    }
+
+    fn device(&self) -> anyhow::Result<Device> {
+        match self.device.as_str() {
+            "cpu" | "flex" => Ok(Device::flex()),
+            #[cfg(feature = "wgpu")]
+            "wgpu" => Ok(Device::wgpu(burn::tensor::DeviceKind::DefaultDevice)),
+            #[cfg(not(feature = "wgpu"))]
+            "wgpu" => {
+                bail!("this drom was built without GPU support; rebuild with `--features wgpu`")
+            }
+            other => bail!("unknown device `{other}` (cpu or wgpu)"),
+        }
+    }
+}
+
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// YAML config (model, diffusion, train); default: the paper's model, fast schedule.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Epochs (overrides the config).
+    #[arg(long)]
+    epochs: Option<usize>,
+    /// Stop after this long: `90s`, `5m`, `2h`.
+    #[arg(long, value_parser = parse_duration)]
+    time_budget: Option<Duration>,
+    /// Continue the run in `--model` (weights, optimiser state, loss history).
+    #[arg(long)]
+    resume: bool,
+    /// Training seed (overrides the config).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Augmentation seed of the datasets (as `drom augment --seed`).
+    #[arg(long, default_value_t = 7)]
+    data_seed: u64,
+}
+
+pub fn parse_duration(text: &str) -> Result<Duration, String> {
+    let text = text.trim();
+    let (number, unit) = text
+        .find(|c: char| c.is_ascii_alphabetic())
+        .map_or((text, "s"), |i| (&text[..i], &text[i..]));
+    let value: f64 = number
+        .trim()
+        .parse()
+        .map_err(|_| format!("`{text}` is not a duration (try 90s, 5m, 2h)"))?;
+    let scale = match unit {
+        "s" => 1.0,
+        "m" | "min" => 60.0,
+        "h" => 3600.0,
+        _ => return Err(format!("unknown unit `{unit}` in `{text}` (s, m or h)")),
+    };
+    if value <= 0.0 || !value.is_finite() {
+        return Err(format!("`{text}` must be positive"));
+    }
+    Ok(Duration::from_secs_f64(value * scale))
+}
+
+/// Loads the MiniLM encoder and embeds each skill's description and utterances.
+fn skill_conditioning(skills: &[Skill]) -> anyhow::Result<(Encoder, Vec<SkillConditioning>)> {
+    let home = drom_home();
+    let encoder = Encoder::load(&default_model_dir(&home), &Device::flex())?;
+    let utterances = embed_utterances(skills, &encoder, &home)?;
+    let descriptions: Vec<&str> = skills.iter().map(|s| s.spec.description.as_str()).collect();
+    let description_embeddings = encoder.encode_all(&descriptions, 32)?;
+    let conditioning = utterances
+        .into_iter()
+        .zip(description_embeddings)
+        .map(|((id, utterances), description)| SkillConditioning {
+            id,
+            description,
+            utterances,
+        })
+        .collect();
+    Ok((encoder, conditioning))
+}
+
+fn read_manifest(path: &Path) -> anyhow::Result<Manifest> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_slice(&bytes)
+        .with_context(|| format!("{} is not a dataset manifest", path.display()))
+}
+
+struct Bar {
+    bar: ProgressBar,
+    budget: Option<Duration>,
+    started: Instant,
+    last_loss: f32,
+}
+
+impl TrainObserver for Bar {
+    fn on_start(&mut self, planned_steps: usize, parameters: usize) {
+        self.bar.set_length(planned_steps as u64);
+        self.bar.println(format!(
+            "training {parameters} parameters for up to {planned_steps} steps"
+        ));
+    }
+
+    fn on_step(&mut self, step: usize, loss: f32, learning_rate: f64) {
+        self.last_loss = if self.last_loss.is_nan() {
+            loss
+        } else {
+            0.98 * self.last_loss + 0.02 * loss
+        };
+        let budget = self
+            .budget
+            .map(|b| {
+                format!(
+                    " budget {:.0}/{:.0}s",
+                    self.started.elapsed().as_secs_f64(),
+                    b.as_secs_f64()
+                )
+            })
+            .unwrap_or_default();
+        self.bar.set_message(format!(
+            "loss {:.4} lr {learning_rate:.1e}{budget}",
+            self.last_loss
+        ));
+        self.bar.set_position(step as u64);
+    }
+
+    fn on_epoch(&mut self, r: &EpochRecord) {
+        let val = r
+            .val_loss
+            .map(|v| format!(" val {v:.4}"))
+            .unwrap_or_default();
+        self.bar.println(format!(
+            "epoch {:>4}  train {:.4}{val}  ({:.0}s)",
+            r.epoch, r.train_loss, r.elapsed_s
+        ));
+    }
+}
+
+pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
+    let loaded = load(cli)?;
+    if !cli.json {
+        print_errors(&loaded);
+    }
+    let dir = args.model.dir();
+    let device = args.model.device()?;
+    let cache = Cache::new(drom_home());
+    let report = build(
+        &loaded.skills,
+        &loaded.robots,
+        &cache,
+        &BuildOptions {
+            seed: args.data_seed,
+            horizon: DEFAULT_HORIZON,
+            only: Vec::new(),
+        },
+        &|_| {},
+    );
+    if report.n_failed() > 0 {
+        bail!(
+            "{} skill(s) could not be augmented; run `drom augment` for details",
+            report.n_failed()
+        );
+    }
+    let dataset = read_dataset(&cache.dataset_path())?;
+    let manifest = read_manifest(&cache.manifest_path())?;
+
+    let (mut config, resume) = if args.resume {
+        let (state, previous) = checkpoint::load_resume(&dir, &device)
+            .with_context(|| format!("cannot resume from {}", dir.display()))?;
+        if previous.skill_set_hash != manifest.skill_set_hash {
+            bail!(
+                "{} was trained on other skill data (skill-set hash differs); train anew without --resume",
+                dir.display()
+            );
+        }
+        (previous.config, Some(state))
+    } else {
+        let mut config = match &args.config {
+            Some(path) => {
+                let text = std::fs::read_to_string(path)
+                    .with_context(|| format!("cannot read {}", path.display()))?;
+                Config::from_yaml(&text).with_context(|| format!("in {}", path.display()))?
+            }
+            None => Config::paper(),
+        };
+        config.model.max_objects = dataset.n_objects;
+        config.model.horizon = dataset.horizon;
+        (config, None)
+    };
+    if let Some(epochs) = args.epochs {
+        config.train.epochs = epochs;
+    }
+    if let Some(seed) = args.seed {
+        config.train.seed = seed;
+    }
+    let (_, conditioning) = skill_conditioning(&loaded.skills.skills)?;
+    let set = TrainingSet::new(&dataset, &manifest, conditioning)?;
+
+    let bar = if cli.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(1)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{bar:30}] {pos}/{len} steps {msg} ({elapsed}, eta {eta})",
+        )?
+        .progress_chars("=> "),
+    );
+    let started = Instant::now();
+    let mut observer = Bar {
+        bar,
+        budget: args.time_budget,
+        started,
+        last_loss: f32::NAN,
+    };
+    let options = TrainOptions {
+        device,
+        time_budget: args.time_budget,
+        resume,
+    };
+    let outcome = train(&set, &config, options, &mut observer)?;
+    observer.bar.finish_and_clear();
+    let last = outcome
+        .history
+        .last()
+        .ok_or_else(|| anyhow!("training ran no epoch"))?;
+    let best_loss = outcome
+        .history
+        .iter()
+        .map(|r| r.val_loss.unwrap_or(r.train_loss))
+        .fold(f64::INFINITY, f64::min);
+    let ckpt = CheckpointManifest {
+        format: CHECKPOINT_FORMAT,
+        config: config.clone(),
+        normalizer: set.normalizer.clone(),
+        skills: set.skills.clone(),
+        skill_set_hash: set.skill_set_hash.clone(),
+        parameters: outcome.parameters,
+        epochs: last.epoch + 1,
+        steps: last.step,
+        stop: outcome.stop,
+        final_train_loss: last.train_loss,
+        final_val_loss: last.val_loss,
+        best_loss,
+        elapsed_s: last.elapsed_s,
+    };
+    checkpoint::save(
+        &dir,
+        &outcome.model,
+        &outcome.optimizer,
+        &outcome.history,
+        &ckpt,
+    )?;
+    let png = dir.join("loss.png");
+    draw_losses(&png, &outcome.history)
+        .map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
+    if cli.json {
+        println!(
+            "{}",
+            json!({"model": dir, "parameters": ckpt.parameters, "epochs": ckpt.epochs, "steps": ckpt.steps,
+                   "stop": ckpt.stop, "train_loss": ckpt.final_train_loss, "val_loss": ckpt.final_val_loss,
+                   "best_loss": best_loss, "elapsed_s": ckpt.elapsed_s})
+        );
+    } else {
+        let val = ckpt
+            .final_val_loss
+            .map(|v| format!(", val {v:.4}"))
+            .unwrap_or_default();
+        println!(
+            "trained {} parameters for {} epochs / {} steps in {:.0} s (stop: {:?}); train loss {:.4}{val}, best {best_loss:.4}",
+            ckpt.parameters,
+            ckpt.epochs,
+            ckpt.steps,
+            ckpt.elapsed_s,
+            ckpt.stop,
+            ckpt.final_train_loss
+        );
+        println!(
+            "checkpoint {} (loss curve: loss.csv, loss.png)",
+            dir.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+fn draw_losses(path: &Path, history: &[EpochRecord]) -> Result<(), Box<dyn std::error::Error>> {
+    let _ = plotters::style::register_font(
+        "sans-serif",
+        plotters::style::FontStyle::Normal,
+        dejavu::sans::regular(),
+    );
+    let root = BitMapBackend::new(path, (900, 540)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let values = history
+        .iter()
+        .flat_map(|r| std::iter::once(r.train_loss).chain(r.val_loss));
+    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
+        (lo.min(v), hi.max(v))
+    });
+    let (lo, hi) = if lo.is_finite() && lo > 0.0 {
+        (lo * 0.8, hi * 1.25)
+    } else {
+        (1e-4, 1.0)
+    };
+    let epochs = history.last().map_or(1, |r| r.epoch + 1) as f64;
+    let mut chart = ChartBuilder::on(&root)
+        .caption("diffusion loss (ε-MSE)", ("sans-serif", 22))
+        .margin(12)
+        .x_label_area_size(36)
+        .y_label_area_size(64)
+        .build_cartesian_2d(0f64..epochs, (lo..hi).log_scale())?;
+    chart
+        .configure_mesh()
+        .x_desc("epoch")
+        .y_desc("loss")
+        .draw()?;
+    chart
+        .draw_series(LineSeries::new(
+            history.iter().map(|r| (r.epoch as f64 + 1.0, r.train_loss)),
+            &PALETTE[0],
+        ))?
+        .label("train")
+        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PALETTE[0]));
+    if history.iter().any(|r| r.val_loss.is_some()) {
+        chart
+            .draw_series(LineSeries::new(
+                history
+                    .iter()
+                    .filter_map(|r| r.val_loss.map(|v| (r.epoch as f64 + 1.0, v))),
+                &PALETTE[1],
+            ))?
+            .label("validation")
+            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PALETTE[1]));
+    }
+    chart.configure_series_labels().border_style(BLACK).draw()?;
+    root.present()?;
+    Ok(())
+}
+
+/// A loaded model checked against the registry.
+struct Ready {
+    loaded: Loaded,
+    model: DiffusionModel,
+    encoder: Encoder,
+}
+
+fn ready(cli: &Cli, args: &ModelArgs) -> anyhow::Result<Ready> {
+    let loaded = load(cli)?;
+    if !cli.json {
+        print_errors(&loaded);
+    }
+    let dir = args.dir();
+    let device = args.device()?;
+    let (unet, manifest) = checkpoint::load(&dir, &device)?;
+    let registry: Vec<(String, String)> = loaded
+        .skills
+        .skills
+        .iter()
+        .map(|s| (s.spec.id.0.clone(), s.content_hash.clone()))
+        .collect();
+    let diff = checkpoint::check_skill_set(&manifest, &dir, &registry)?;
+    if !diff.changed.is_empty() && !cli.json {
+        eprintln!(
+            "warning: changed since {} was trained: {} (retrain with `drom train`)",
+            dir.display(),
+            diff.changed.join(", ")
+        );
+    }
+    let encoder = Encoder::load(&default_model_dir(&drom_home()), &Device::flex())?;
+    Ok(Ready {
+        loaded,
+        model: DiffusionModel::new(unet, manifest, device),
+        encoder,
+    })
+}
+
+#[derive(clap::Args)]
+pub struct GenerateArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// The skill to generate for.
+    #[arg(long)]
+    skill: String,
+    /// An object pose `x,y,z,yaw_deg`, one per object the skill acts on, in its order.
+    #[arg(long = "object", value_parser = parse_object)]
+    objects: Vec<ObjectPose>,
+    /// Start pose `x,y,z` or `x,y,z,qx,qy,qz,qw` (default: the robot's home, gripper open).
+    #[arg(long, value_parser = parse_start)]
+    start: Option<Waypoint>,
+    /// Condition on this request's embedding instead of the skill's description.
+    #[arg(long)]
+    text: Option<String>,
+    #[arg(long, default_value_t = 10)]
+    n: usize,
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// DDIM steps (default: the checkpoint's).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Write the candidates as JSON here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// PNG of the candidates (default: `$DROM_HOME/plots/generate-<skill>.png`).
+    #[arg(long)]
+    png: Option<PathBuf>,
+}
+
+fn parse_numbers(text: &str) -> Result<Vec<f64>, String> {
+    text.split(',')
+        .map(|v| match v.trim().parse::<f64>() {
+            Ok(x) if x.is_finite() => Ok(x),
+            _ => Err(format!("`{}` is not a finite number", v.trim())),
+        })
+        .collect()
+}
+
+fn parse_object(text: &str) -> Result<ObjectPose, String> {
+    match parse_numbers(text)?.as_slice() {
+        [x, y, z, yaw] => Ok(ObjectPose {
+            position: [*x, *y, *z],
+            yaw_rad: yaw.to_radians(),
+        }),
+        [x, y, z] => Ok(ObjectPose {
+            position: [*x, *y, *z],
+            yaw_rad: 0.0,
+        }),
+        _ => Err(format!("`{text}`: expected x,y,z or x,y,z,yaw_deg")),
+    }
+}
+
+fn parse_start(text: &str) -> Result<Waypoint, String> {
+    match parse_numbers(text)?.as_slice() {
+        [x, y, z] => Ok(Waypoint([*x, *y, *z, f64::NAN, 0.0, 0.0, 0.0, -1.0])),
+        [x, y, z, qx, qy, qz, qw] => {
+            let pose = Pose::from_xyz_quat([*x, *y, *z], [*qx, *qy, *qz, *qw]);
+            Ok(Waypoint::from_pose(&pose, -1.0))
+        }
+        _ => Err(format!("`{text}`: expected x,y,z or x,y,z,qx,qy,qz,qw")),
+    }
+}
+
+pub fn generate(cli: &Cli, args: &GenerateArgs) -> anyhow::Result<ExitCode> {
+    let ready = ready(cli, &args.model)?;
+    let skill = ready.loaded.skills.get(&args.skill).ok_or_else(|| {
+        anyhow!(
+            "no valid skill `{}` in {}",
+            args.skill,
+            cli.skills.display()
+        )
+    })?;
+    let robot = ready
+        .loaded
+        .robots
+        .get(&skill.spec.robot)
+        .ok_or_else(|| anyhow!("robot `{}` is not loaded", skill.spec.robot))?;
+    let home = Waypoint::from_pose(&robot.home, -1.0);
+    let start = match args.start {
+        // Position only: keep the home orientation.
+        Some(w) if w.0[3].is_nan() => Waypoint([
+            w.0[0], w.0[1], w.0[2], home.0[3], home.0[4], home.0[5], home.0[6], -1.0,
+        ]),
+        Some(w) => w,
+        None => home,
+    };
+    let text = args
+        .text
+        .clone()
+        .unwrap_or_else(|| skill.spec.description.clone());
+    let embedding = ready
+        .encoder
+        .encode(&[text.as_str()])?
+        .pop()
+        .ok_or_else(|| anyhow!("the encoder returned nothing"))?;
+    let started = Instant::now();
+    let steps = args
+        .steps
+        .unwrap_or(ready.model.manifest.config.diffusion.ddim_steps);
+    let trajectories = ready.model.sample_steps(
+        &args.skill,
+        &embedding,
+        &args.objects,
+        &start,
+        args.n,
+        args.seed,
+        steps,
+    )?;
+    let elapsed = started.elapsed();
+    let meta = ready.model.skill(&args.skill)?;
+    let ranked = rank(trajectories, &RankLimits::for_skill(meta, robot.workspace));
+
+    let png = args.png.clone().unwrap_or_else(|| {
+        drom_home()
+            .join("plots")
+            .join(format!("generate-{}.png", args.skill))
+    });
+    if let Some(parent) = png.parent() {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    let curves: Vec<Curve> = ranked
+        .candidates
+        .iter()
+        .enumerate()
+        .map(|(i, c)| Curve {
+            t: (0..c.waypoints.len())
+                .map(|j| j as f64 / (c.waypoints.len().max(2) - 1) as f64)
+                .collect(),
+            values: c.waypoints.iter().map(|w| w.0).collect(),
+            color: if c.rejection.is_some() {
+                RGBColor(190, 190, 190)
+            } else {
+                PALETTE[i % PALETTE.len()]
+            },
+            demo: ranked.best == Some(i),
+        })
+        .collect();
+    let object_xy: Vec<(f64, f64)> = args
+        .objects
+        .iter()
+        .map(|o| (o.position[0], o.position[1]))
+        .collect();
+    let title = format!(
+        "{}: {} candidates, {} accepted (colour), best in black, {} DDIM steps",
+        args.skill,
+        ranked.candidates.len(),
+        ranked.accepted(),
+        steps
+    );
+    draw(&png, &title, &curves, &object_xy)
+        .map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
+    let body = json!({
+        "skill": args.skill, "text": text, "seed": args.seed, "ddim_steps": steps,
+        "elapsed_ms": elapsed.as_secs_f64() * 1e3, "best": ranked.best, "candidates": ranked.candidates,
+        "png": png,
+    });
+    if let Some(out) = &args.out {
+        drom_core::fs::atomic_write(out, serde_json::to_string_pretty(&body)?.as_bytes())
+            .with_context(|| format!("cannot write {}", out.display()))?;
+    }
+    if cli.json {
+        println!("{body}");
+    } else {
+        println!(
+            "{} candidates for `{}` in {:.0} ms ({steps} DDIM steps); {} accepted",
+            ranked.candidates.len(),
+            args.skill,
+            elapsed.as_secs_f64() * 1e3,
+            ranked.accepted()
+        );
+        for (i, c) in ranked.candidates.iter().enumerate() {
+            let goal = c.waypoints.last().map(|w| w.0).unwrap_or([0.0; 8]);
+            let status = match (&c.rejection, ranked.best == Some(i)) {
+                (Some(r), _) => format!("rejected: {r}"),
+                (None, true) => format!("best (score {:.1} mm)", c.score.unwrap_or(0.0) * 1e3),
+                (None, false) => format!("accepted (score {:.1} mm)", c.score.unwrap_or(0.0) * 1e3),
+            };
+            println!(
+                "  #{i:<2} goal ({:.3}, {:.3}, {:.3})  {status}",
+                goal[0], goal[1], goal[2]
+            );
+        }
+        println!("wrote {}", png.display());
+        if let Some(out) = &args.out {
+            println!("wrote {}", out.display());
+        }
+    }
+    Ok(if ranked.best.is_some() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+#[derive(clap::Args)]
+pub struct EvalKinematicArgs {
+    #[command(flatten)]
+    model: ModelArgs,
+    /// Only these skills (repeatable).
+    #[arg(long = "skill", value_name = "ID")]
+    only: Vec<String>,
+    /// Ground-truth trajectories per skill and workspace.
+    #[arg(long, default_value_t = 10)]
+    cases: usize,
+    /// Candidates per call.
+    #[arg(long, default_value_t = 10)]
+    n: usize,
+    /// Held-out seed for the ground-truth object poses (training data uses 7).
+    #[arg(long, default_value_t = 2027)]
+    seed: u64,
+    /// Which poses: `in-range`, `expanded` (ranges widened 20% along x and y) or `both`.
+    #[arg(long, default_value = "both")]
+    workspace: String,
+}
+
+/// The skill with every object range widened by `factor` along x and y about its centre.
+fn widened(skill: &Skill, factor: f64) -> Skill {
+    let mut skill = skill.clone();
+    let widen = |r: &mut [f64; 2]| {
+        let (c, h) = (0.5 * (r[0] + r[1]), 0.5 * (r[1] - r[0]) * factor);
+        *r = [c - h, c + h];
+    };
+    for demo in &mut skill.demos {
+        for range in &mut demo.ranges {
+            widen(&mut range.x);
+            widen(&mut range.y);
+        }
+    }
+    for range in skill.spec.augmentation.ranges.iter_mut().flatten() {
+        widen(&mut range.x);
+        widen(&mut range.y);
+    }
+    skill
+}
+
+pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<ExitCode> {
+    let ready = ready(cli, &args.model)?;
+    let sets: Vec<(&str, f64)> = match args.workspace.as_str() {
+        "in-range" => vec![("in-range", 1.0)],
+        "expanded" => vec![("expanded", 1.2)],
+        "both" => vec![("in-range", 1.0), ("expanded", 1.2)],
+        other => bail!("unknown --workspace `{other}` (in-range, expanded or both)"),
+    };
+    let skills: Vec<&Skill> = ready
+        .loaded
+        .skills
+        .skills
+        .iter()
+        .filter(|s| args.only.is_empty() || args.only.contains(&s.spec.id.0))
+        .collect();
+    if skills.is_empty() {
+        bail!("no skill to evaluate");
+    }
+    let descriptions: Vec<&str> = skills.iter().map(|s| s.spec.description.as_str()).collect();
+    let embeddings = ready.encoder.encode_all(&descriptions, 32)?;
+    let bar = if cli.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new((skills.len() * sets.len() * args.cases) as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} evaluating [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
+        )?
+        .progress_chars("=> "),
+    );
+    let mut reports: Vec<(String, Vec<SkillReport>)> = Vec::new();
+    for (name, factor) in &sets {
+        let mut per_skill = Vec::new();
+        for (skill, embedding) in skills.iter().zip(&embeddings) {
+            bar.set_message(format!("{name} {}", skill.spec.id));
+            let robot = ready
+                .loaded
+                .robots
+                .get(&skill.spec.robot)
+                .ok_or_else(|| anyhow!("robot `{}` is not loaded", skill.spec.robot))?;
+            let mut truth_skill = widened(skill, *factor);
+            truth_skill.spec.augmentation.count = args.cases;
+            let truth = drom_dmp::augment_skill(
+                &truth_skill,
+                &robot.workspace,
+                &drom_dmp::AugmentOptions {
+                    seed: args.seed,
+                    horizon: ready.model.manifest.config.model.horizon,
+                },
+            )
+            .with_context(|| format!("ground truth for `{}`", skill.spec.id))?;
+            let meta = ready.model.skill(&skill.spec.id.0)?;
+            let limits = RankLimits::for_skill(meta, robot.workspace);
+            let mut results: Vec<CaseResult> = Vec::new();
+            for (i, (trajectory, objects)) in
+                truth.trajectories.iter().zip(&truth.contexts).enumerate()
+            {
+                let candidates = ready.model.sample(
+                    &skill.spec.id.0,
+                    embedding,
+                    objects,
+                    trajectory.first(),
+                    args.n,
+                    args.seed.wrapping_add(i as u64),
+                )?;
+                let ranked = rank(candidates, &limits);
+                results.extend(evaluate_case(&ranked, trajectory.waypoints()));
+                bar.inc(1);
+            }
+            per_skill.push(summarize(&skill.spec.id.0, &results));
+        }
+        reports.push((name.to_string(), per_skill));
+    }
+    bar.finish_and_clear();
+    if cli.json {
+        let body: serde_json::Map<String, serde_json::Value> = reports
+            .iter()
+            .map(|(name, r)| (name.clone(), json!(r)))
+            .collect();
+        println!("{}", serde_json::Value::Object(body));
+        return Ok(ExitCode::SUCCESS);
+    }
+    for (name, per_skill) in &reports {
+        println!(
+            "\n{name} poses ({} per skill, {} candidates each, seed {}):",
+            args.cases, args.n, args.seed
+        );
+        println!(
+            "{:<22} {:>10} {:>10} {:>10} {:>9} {:>6}",
+            "skill", "goal mm", "orient °", "switch wp", "accepted", "none"
+        );
+        for r in per_skill {
+            let switch = r
+                .mean_switch_error
+                .map(|v| format!("{v:.2}"))
+                .unwrap_or_else(|| "-".into());
+            println!(
+                "{:<22} {:>10.1} {:>10.2} {:>10} {:>8.0}% {:>6}",
+                r.skill,
+                r.median_goal_error_mm,
+                r.median_orientation_error_deg,
+                switch,
+                r.accepted_fraction * 100.0,
+                r.none_accepted
+            );
+        }
+        let mut goals: Vec<f64> = per_skill.iter().map(|r| r.median_goal_error_mm).collect();
+        let accepted =
+            per_skill.iter().map(|r| r.accepted_fraction).sum::<f64>() / per_skill.len() as f64;
+        println!(
+            "{:<22} {:>10.1} {:>10} {:>10} {:>8.0}%",
+            "median / mean",
+            drom_diffusion::eval::median(&mut goals),
+            "",
+            "",
+            accepted * 100.0
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

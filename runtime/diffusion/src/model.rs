@@ -1,0 +1,308 @@
+//! MPD's temporal U-Net (Carvalho et al.) with cross-attention on context tokens at every
+//! level and in the middle: residual temporal blocks (Conv1d → GroupNorm → Mish) with the
+//! diffusion-step embedding added in each, strided-conv downsampling, transposed-conv
+//! upsampling with skip connections, and a final conv to the waypoint width.
+//!
+//! Context tokens: the language embedding (projected) and one token per object slot
+//! (position + yaw as sin/cos, projected, plus a learned slot embedding so the model
+//! knows which role each object plays). Absent objects are masked out of attention.
+
+use burn::module::Param;
+use burn::nn::attention::{CrossAttention, CrossAttentionConfig};
+use burn::nn::conv::{Conv1d, Conv1dConfig, ConvTranspose1d, ConvTranspose1dConfig};
+use burn::nn::{
+    GroupNorm, GroupNormConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig1d,
+};
+use burn::prelude::*;
+use burn::tensor::activation::mish;
+
+use crate::config::UnetConfig;
+
+/// Features per object token before projection: x, y, z (normalised), sin yaw, cos yaw.
+pub const OBJECT_FEATURES: usize = 5;
+
+/// What the denoiser is conditioned on, batched.
+#[derive(Clone, Debug)]
+pub struct Conditioning {
+    /// `[B, language_dim]`.
+    pub language: Tensor<2>,
+    /// `[B, max_objects, OBJECT_FEATURES]`.
+    pub objects: Tensor<3>,
+    /// `[B, max_objects]`, true where the slot holds no object.
+    pub object_absent: Tensor<2, Bool>,
+}
+
+#[derive(Module, Debug)]
+struct ConvBlock {
+    conv: Conv1d,
+    norm: GroupNorm,
+}
+
+impl ConvBlock {
+    fn new(c_in: usize, c_out: usize, kernel: usize, groups: usize, device: &Device) -> Self {
+        let pad = kernel / 2;
+        ConvBlock {
+            conv: Conv1dConfig::new(c_in, c_out, kernel)
+                .with_padding(PaddingConfig1d::Explicit(pad, pad))
+                .init(device),
+            norm: GroupNormConfig::new(groups, c_out).init(device),
+        }
+    }
+
+    fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        mish(self.norm.forward(self.conv.forward(x)))
+    }
+}
+
+#[derive(Module, Debug)]
+struct ResidualBlock {
+    block1: ConvBlock,
+    block2: ConvBlock,
+    time: Linear,
+    residual: Option<Conv1d>,
+}
+
+impl ResidualBlock {
+    fn new(c_in: usize, c_out: usize, time_dim: usize, cfg: &UnetConfig, device: &Device) -> Self {
+        ResidualBlock {
+            block1: ConvBlock::new(c_in, c_out, cfg.kernel_size, cfg.norm_groups, device),
+            block2: ConvBlock::new(c_out, c_out, cfg.kernel_size, cfg.norm_groups, device),
+            time: LinearConfig::new(time_dim, c_out).init(device),
+            residual: (c_in != c_out).then(|| Conv1dConfig::new(c_in, c_out, 1).init(device)),
+        }
+    }
+
+    /// `x: [B, C_in, T]`, `time: [B, time_dim]` (already through Mish).
+    fn forward(&self, x: Tensor<3>, time: Tensor<2>) -> Tensor<3> {
+        let h = self.block1.forward(x.clone()) + self.time.forward(time).unsqueeze_dim::<3>(2);
+        let h = self.block2.forward(h);
+        let skip = match &self.residual {
+            Some(conv) => conv.forward(x),
+            None => x,
+        };
+        h + skip
+    }
+}
+
+/// Pre-norm cross-attention over the time axis with a residual connection.
+#[derive(Module, Debug)]
+struct ContextAttention {
+    norm: LayerNorm,
+    attention: CrossAttention,
+}
+
+impl ContextAttention {
+    fn new(channels: usize, cfg: &UnetConfig, device: &Device) -> Self {
+        ContextAttention {
+            norm: LayerNormConfig::new(channels).init(device),
+            attention: CrossAttentionConfig::new(
+                channels,
+                cfg.context_dim,
+                cfg.attention_heads,
+                cfg.attention_heads,
+                cfg.attention_head_dim,
+            )
+            .with_dropout(0.0)
+            .init(device),
+        }
+    }
+
+    fn forward(&self, x: Tensor<3>, context: Tensor<3>, mask: Tensor<2, Bool>) -> Tensor<3> {
+        let h = x.swap_dims(1, 2);
+        let attended = self
+            .attention
+            .forward(self.norm.forward(h.clone()), context, Some(mask));
+        (h + attended).swap_dims(1, 2)
+    }
+}
+
+#[derive(Module, Debug)]
+struct DownLevel {
+    res1: ResidualBlock,
+    res2: ResidualBlock,
+    attention: ContextAttention,
+    down: Option<Conv1d>,
+}
+
+#[derive(Module, Debug)]
+struct UpLevel {
+    res1: ResidualBlock,
+    res2: ResidualBlock,
+    attention: ContextAttention,
+    up: ConvTranspose1d,
+}
+
+#[derive(Module, Debug)]
+pub struct TemporalUnet {
+    time_in: Linear,
+    time_out: Linear,
+    language: Linear,
+    object_in: Linear,
+    object_out: Linear,
+    /// `[1 + max_objects, context_dim]`: token-type embedding (language, slot 0, slot 1, …).
+    token_type: Param<Tensor<2>>,
+    downs: Vec<DownLevel>,
+    mid1: ResidualBlock,
+    mid_attention: ContextAttention,
+    mid2: ResidualBlock,
+    ups: Vec<UpLevel>,
+    final_block: ConvBlock,
+    final_conv: Conv1d,
+}
+
+impl TemporalUnet {
+    pub fn new(cfg: &UnetConfig, device: &Device) -> TemporalUnet {
+        let base = cfg.base_channels;
+        let time_dim = base;
+        let channels = cfg.level_channels();
+        let levels = channels.len();
+        let mut downs = Vec::with_capacity(levels);
+        let mut c_prev = cfg.state_dim;
+        for (i, &c) in channels.iter().enumerate() {
+            let last = i + 1 == levels;
+            downs.push(DownLevel {
+                res1: ResidualBlock::new(c_prev, c, time_dim, cfg, device),
+                res2: ResidualBlock::new(c, c, time_dim, cfg, device),
+                attention: ContextAttention::new(c, cfg, device),
+                down: (!last).then(|| {
+                    Conv1dConfig::new(c, c, 3)
+                        .with_stride(2)
+                        .with_padding(PaddingConfig1d::Explicit(1, 1))
+                        .init(device)
+                }),
+            });
+            c_prev = c;
+        }
+        let c_mid = *channels.last().unwrap_or(&base);
+        let mut ups = Vec::with_capacity(levels - 1);
+        // Diffuser/MPD layout: each up level joins the deeper features with the skip of the
+        // same resolution, halves the channels and upsamples; the first level's skip is unused.
+        for i in (1..levels).rev() {
+            let (c_in, c_out) = (channels[i - 1], channels[i]);
+            ups.push(UpLevel {
+                res1: ResidualBlock::new(c_out * 2, c_in, time_dim, cfg, device),
+                res2: ResidualBlock::new(c_in, c_in, time_dim, cfg, device),
+                attention: ContextAttention::new(c_in, cfg, device),
+                up: ConvTranspose1dConfig::new([c_in, c_in], 4)
+                    .with_stride(2)
+                    .with_padding(1)
+                    .init(device),
+            });
+        }
+        let token_type = Tensor::<2>::random(
+            [1 + cfg.max_objects, cfg.context_dim],
+            burn::tensor::Distribution::Normal(0.0, 0.02),
+            device,
+        );
+        TemporalUnet {
+            time_in: LinearConfig::new(time_dim, time_dim * 4).init(device),
+            time_out: LinearConfig::new(time_dim * 4, time_dim).init(device),
+            language: LinearConfig::new(cfg.language_dim, cfg.context_dim).init(device),
+            object_in: LinearConfig::new(OBJECT_FEATURES, cfg.context_dim).init(device),
+            object_out: LinearConfig::new(cfg.context_dim, cfg.context_dim).init(device),
+            token_type: Param::from_tensor(token_type),
+            downs,
+            mid1: ResidualBlock::new(c_mid, c_mid, time_dim, cfg, device),
+            mid_attention: ContextAttention::new(c_mid, cfg, device),
+            mid2: ResidualBlock::new(c_mid, c_mid, time_dim, cfg, device),
+            ups,
+            final_block: ConvBlock::new(
+                channels[0],
+                channels[0],
+                cfg.kernel_size,
+                cfg.norm_groups,
+                device,
+            ),
+            final_conv: Conv1dConfig::new(channels[0], cfg.state_dim, 1).init(device),
+        }
+    }
+
+    /// Context tokens `[B, 1 + K, context_dim]` and their mask `[B, 1 + K]`.
+    pub fn context(&self, cond: &Conditioning) -> (Tensor<3>, Tensor<2, Bool>) {
+        let [batch, _] = cond.language.dims();
+        let language = self
+            .language
+            .forward(cond.language.clone())
+            .unsqueeze_dim::<3>(1);
+        let objects = self
+            .object_out
+            .forward(mish(self.object_in.forward(cond.objects.clone())));
+        let tokens =
+            Tensor::cat(vec![language, objects], 1) + self.token_type.val().unsqueeze_dim::<3>(0);
+        let device = cond.language.device();
+        let present =
+            Tensor::<2, Bool>::from_data(TensorData::new(vec![false; batch], [batch, 1]), &device);
+        let mask = Tensor::cat(vec![present, cond.object_absent.clone()], 1);
+        (tokens, mask)
+    }
+
+    /// Predicted noise `[B, H, state_dim]` for noisy trajectories `x: [B, H, state_dim]` at
+    /// diffusion steps `t_embedding: [B, base_channels]` (see [`timestep_embedding`]).
+    pub fn forward(&self, x: Tensor<3>, t_embedding: Tensor<2>, cond: &Conditioning) -> Tensor<3> {
+        let (context, mask) = self.context(cond);
+        self.forward_with_context(x, t_embedding, context, mask)
+    }
+
+    /// As [`forward`](Self::forward) with precomputed context tokens (constant while sampling).
+    pub fn forward_with_context(
+        &self,
+        x: Tensor<3>,
+        t_embedding: Tensor<2>,
+        context: Tensor<3>,
+        mask: Tensor<2, Bool>,
+    ) -> Tensor<3> {
+        let time = self
+            .time_out
+            .forward(mish(self.time_in.forward(t_embedding)));
+        let time = mish(time);
+        let mut h = x.swap_dims(1, 2);
+        let mut skips = Vec::with_capacity(self.downs.len());
+        for (i, level) in self.downs.iter().enumerate() {
+            h = level.res1.forward(h, time.clone());
+            h = level.res2.forward(h, time.clone());
+            h = level.attention.forward(h, context.clone(), mask.clone());
+            if i > 0 {
+                skips.push(h.clone());
+            }
+            if let Some(down) = &level.down {
+                h = down.forward(h);
+            }
+        }
+        h = self.mid1.forward(h, time.clone());
+        h = self.mid_attention.forward(h, context.clone(), mask.clone());
+        h = self.mid2.forward(h, time.clone());
+        for level in &self.ups {
+            if let Some(skip) = skips.pop() {
+                h = Tensor::cat(vec![h, skip], 1);
+            }
+            h = level.res1.forward(h, time.clone());
+            h = level.res2.forward(h, time.clone());
+            h = level.attention.forward(h, context.clone(), mask.clone());
+            h = level.up.forward(h);
+        }
+        let out = self.final_conv.forward(self.final_block.forward(h));
+        out.swap_dims(1, 2)
+    }
+
+    pub fn parameter_count(&self) -> usize {
+        self.num_params()
+    }
+}
+
+/// MPD's sinusoidal step embedding, `[len(steps), dim]`, computed on the host.
+pub fn timestep_embedding(steps: &[usize], dim: usize, device: &Device) -> Tensor<2> {
+    let half = dim / 2;
+    let scale = (10_000f32).ln() / (half.saturating_sub(1)).max(1) as f32;
+    let mut data = Vec::with_capacity(steps.len() * dim);
+    for &t in steps {
+        let t = t as f32;
+        for i in 0..half {
+            data.push((t * (-(i as f32) * scale).exp()).sin());
+        }
+        for i in 0..half {
+            data.push((t * (-(i as f32) * scale).exp()).cos());
+        }
+        data.resize(data.len() + (dim - 2 * half), 0.0);
+    }
+    Tensor::<2>::from_data(TensorData::new(data, [steps.len(), dim]), device)
+}

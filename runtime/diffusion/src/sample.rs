@@ -1,0 +1,239 @@
+//! DDIM sampling (η = 0) with the first waypoint inpainted at every step, then
+//! post-processing: unit, sign-continuous quaternions and a gripper snapped to ±1.
+
+use burn::prelude::*;
+use drom_core::{ObjectPose, Waypoint};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+
+use crate::DiffusionError;
+use crate::checkpoint::CheckpointManifest;
+use crate::data::SkillMeta;
+use crate::model::{Conditioning, OBJECT_FEATURES, TemporalUnet, timestep_embedding};
+use crate::schedule::NoiseSchedule;
+
+/// x̂₀ is clipped to this box in normalised units: the data spans [−1, 1], the margin lets
+/// object poses somewhat outside the training range still be reached.
+const X0_CLIP: f32 = 1.5;
+
+/// A trained model with what it needs to sample: schedule, normaliser, skill table.
+pub struct DiffusionModel {
+    pub model: TemporalUnet,
+    pub manifest: CheckpointManifest,
+    schedule: NoiseSchedule,
+    device: Device,
+}
+
+impl DiffusionModel {
+    pub fn new(
+        model: TemporalUnet,
+        manifest: CheckpointManifest,
+        device: Device,
+    ) -> DiffusionModel {
+        let schedule = NoiseSchedule::new(&manifest.config.diffusion);
+        DiffusionModel {
+            model,
+            manifest,
+            schedule,
+            device,
+        }
+    }
+
+    pub fn device(&self) -> &Device {
+        &self.device
+    }
+
+    pub fn skill(&self, id: &str) -> Result<&SkillMeta, DiffusionError> {
+        self.manifest
+            .skills
+            .iter()
+            .find(|s| s.id == id)
+            .ok_or_else(|| DiffusionError::UnknownSkill {
+                skill: id.to_string(),
+                known: self
+                    .manifest
+                    .skills
+                    .iter()
+                    .map(|s| s.id.as_str())
+                    .collect::<Vec<_>>()
+                    .join(", "),
+            })
+    }
+
+    /// `n` candidate trajectories for `skill`, conditioned on a language `embedding`, the
+    /// skill's `objects` (in the skill's slot order) and starting exactly at `start`.
+    /// Same seed, same candidates.
+    pub fn sample(
+        &self,
+        skill: &str,
+        embedding: &[f32],
+        objects: &[ObjectPose],
+        start: &Waypoint,
+        n: usize,
+        seed: u64,
+    ) -> Result<Vec<Vec<Waypoint>>, DiffusionError> {
+        self.sample_steps(
+            skill,
+            embedding,
+            objects,
+            start,
+            n,
+            seed,
+            self.manifest.config.diffusion.ddim_steps,
+        )
+    }
+
+    /// [`sample`](Self::sample) with an explicit number of DDIM steps.
+    #[allow(clippy::too_many_arguments)]
+    pub fn sample_steps(
+        &self,
+        skill: &str,
+        embedding: &[f32],
+        objects: &[ObjectPose],
+        start: &Waypoint,
+        n: usize,
+        seed: u64,
+        ddim_steps: usize,
+    ) -> Result<Vec<Vec<Waypoint>>, DiffusionError> {
+        let meta = self.skill(skill)?;
+        let cfg = &self.manifest.config.model;
+        let (h, d, k) = (cfg.horizon, cfg.state_dim, cfg.max_objects);
+        if n == 0 {
+            return Err(DiffusionError::Request("n must be at least 1".into()));
+        }
+        if embedding.len() != cfg.language_dim {
+            return Err(DiffusionError::Request(format!(
+                "the language embedding has {} values; the model expects {}",
+                embedding.len(),
+                cfg.language_dim
+            )));
+        }
+        if objects.len() != meta.objects.len() {
+            return Err(DiffusionError::Request(format!(
+                "skill `{skill}` acts on {} object(s) ({}), {} given",
+                meta.objects.len(),
+                meta.objects.join(", "),
+                objects.len()
+            )));
+        }
+        if start.0.iter().any(|v| !v.is_finite())
+            || objects
+                .iter()
+                .any(|o| !o.to_array().iter().all(|v| v.is_finite()))
+        {
+            return Err(DiffusionError::Request(
+                "the start pose or an object pose is not finite".into(),
+            ));
+        }
+        let normalizer = &self.manifest.normalizer;
+        let mut start_norm: Vec<f32> = start.0.iter().map(|&v| v as f32).collect();
+        normalizer.normalize_waypoints(&mut start_norm);
+
+        let mut object_features = Vec::with_capacity(n * k * OBJECT_FEATURES);
+        let mut absent = Vec::with_capacity(n * k);
+        for _ in 0..n {
+            for slot in 0..k {
+                match objects.get(slot) {
+                    Some(pose) => {
+                        object_features.extend(normalizer.object_pose_features(pose));
+                        absent.push(false);
+                    }
+                    None => {
+                        object_features.extend([0.0; OBJECT_FEATURES]);
+                        absent.push(true);
+                    }
+                }
+            }
+        }
+        let device = &self.device;
+        let cond = Conditioning {
+            language: Tensor::<2>::from_data(
+                TensorData::new(embedding.repeat(n), [n, cfg.language_dim]),
+                device,
+            ),
+            objects: Tensor::<3>::from_data(
+                TensorData::new(object_features, [n, k, OBJECT_FEATURES]),
+                device,
+            ),
+            object_absent: Tensor::<2, Bool>::from_data(TensorData::new(absent, [n, k]), device),
+        };
+        let (context, mask) = self.model.context(&cond);
+
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        let mut x: Vec<f32> = (0..n * h * d).map(|_| rng.sample(StandardNormal)).collect();
+        inpaint(&mut x, &start_norm, h * d);
+        let timesteps = self.schedule.ddim_timesteps(ddim_steps);
+        for (i, &t) in timesteps.iter().enumerate() {
+            let ab = self.schedule.alphas_cumprod[t];
+            let ab_prev = timesteps
+                .get(i + 1)
+                .map_or(1.0, |&next| self.schedule.alphas_cumprod[next]);
+            let input = Tensor::<3>::from_data(TensorData::new(x.clone(), [n, h, d]), device);
+            let t_embedding = timestep_embedding(&vec![t; n], cfg.base_channels, device);
+            let eps = self
+                .model
+                .forward_with_context(input, t_embedding, context.clone(), mask.clone())
+                .into_data()
+                .try_to_vec::<f32>()
+                .map_err(|e| {
+                    DiffusionError::Request(format!("reading the denoiser output: {e:?}"))
+                })?;
+            let (sa, sb) = (ab.sqrt() as f32, (1.0 - ab).sqrt() as f32);
+            let (sa_prev, sb_prev) = (ab_prev.sqrt() as f32, (1.0 - ab_prev).sqrt() as f32);
+            for (xi, &ei) in x.iter_mut().zip(&eps) {
+                let x0 = ((*xi - sb * ei) / sa).clamp(-X0_CLIP, X0_CLIP);
+                // ε consistent with the clipped x̂₀ keeps the update on the DDIM path.
+                let e = if sb > 0.0 { (*xi - sa * x0) / sb } else { ei };
+                *xi = sa_prev * x0 + sb_prev * e;
+            }
+            inpaint(&mut x, &start_norm, h * d);
+        }
+        normalizer.denormalize_waypoints(&mut x);
+        Ok(x.chunks_exact(h * d)
+            .map(|t| postprocess(t, d, start))
+            .collect())
+    }
+}
+
+fn inpaint(x: &mut [f32], start: &[f32], stride: usize) {
+    for trajectory in x.chunks_exact_mut(stride) {
+        trajectory[..start.len()].copy_from_slice(start);
+    }
+}
+
+/// Unit quaternions on the start's hemisphere and then sign-continuous, gripper snapped to ±1.
+fn postprocess(trajectory: &[f32], d: usize, start: &Waypoint) -> Vec<Waypoint> {
+    let mut out = Vec::with_capacity(trajectory.len() / d);
+    let mut previous = [start.0[3], start.0[4], start.0[5], start.0[6]];
+    for w in trajectory.chunks_exact(d) {
+        let mut q = [
+            f64::from(w[3]),
+            f64::from(w[4]),
+            f64::from(w[5]),
+            f64::from(w[6]),
+        ];
+        let norm = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if norm > 1e-9 {
+            q.iter_mut().for_each(|v| *v /= norm);
+        } else {
+            q = previous;
+        }
+        if q.iter().zip(&previous).map(|(a, b)| a * b).sum::<f64>() < 0.0 {
+            q.iter_mut().for_each(|v| *v = -*v);
+        }
+        previous = q;
+        let g = if w[7] > 0.0 { 1.0 } else { -1.0 };
+        out.push(Waypoint([
+            f64::from(w[0]),
+            f64::from(w[1]),
+            f64::from(w[2]),
+            q[0],
+            q[1],
+            q[2],
+            q[3],
+            g,
+        ]));
+    }
+    out
+}

@@ -1,0 +1,439 @@
+//! DDPM training with ε-prediction: Adam, warm-up + cosine (or constant) learning rate,
+//! a validation split with early stopping, and a NaN guard that refuses to checkpoint.
+
+use std::time::{Duration, Instant};
+
+use burn::grad_clipping::GradientClippingConfig;
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use crate::DiffusionError;
+use crate::config::Config;
+use crate::data::TrainingSet;
+use crate::model::{Conditioning, OBJECT_FEATURES, TemporalUnet, timestep_embedding};
+use crate::schedule::NoiseSchedule;
+
+/// One epoch's summary, as written to `loss.csv`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    pub step: usize,
+    pub train_loss: f64,
+    /// `None` without a validation split.
+    pub val_loss: Option<f64>,
+    pub learning_rate: f64,
+    pub elapsed_s: f64,
+}
+
+/// Progress reports while training (the CLI draws a progress bar from them).
+pub trait TrainObserver {
+    fn on_start(&mut self, _planned_steps: usize, _parameters: usize) {}
+    fn on_step(&mut self, _step: usize, _loss: f32, _learning_rate: f64) {}
+    fn on_epoch(&mut self, _record: &EpochRecord) {}
+}
+
+/// Observes nothing.
+pub struct Quiet;
+impl TrainObserver for Quiet {}
+
+/// State a run continues from (`drom train --resume`).
+pub struct ResumeState {
+    pub model: TemporalUnet,
+    pub optimizer: Vec<u8>,
+    pub history: Vec<EpochRecord>,
+}
+
+pub struct TrainOptions {
+    pub device: Device,
+    /// Stop after this much wall time (checked after each step).
+    pub time_budget: Option<Duration>,
+    pub resume: Option<ResumeState>,
+}
+
+/// Why training stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopReason {
+    Epochs,
+    TimeBudget,
+    EarlyStopping,
+}
+
+pub struct TrainOutcome {
+    /// The weights with the best validation loss (or the last, without validation).
+    pub model: TemporalUnet,
+    pub optimizer: Vec<u8>,
+    pub history: Vec<EpochRecord>,
+    pub stop: StopReason,
+    pub parameters: usize,
+}
+
+/// A batch of model inputs on the host.
+struct HostBatch {
+    x_noisy: Vec<f32>,
+    noise: Vec<f32>,
+    steps: Vec<usize>,
+    language: Vec<f32>,
+    objects: Vec<f32>,
+    absent: Vec<bool>,
+    len: usize,
+}
+
+pub fn train(
+    set: &TrainingSet,
+    config: &Config,
+    options: TrainOptions,
+    observer: &mut dyn TrainObserver,
+) -> Result<TrainOutcome, DiffusionError> {
+    config.validate()?;
+    check_compatible(set, config)?;
+    let train_cfg = &config.train;
+    let device = options.device.clone().autodiff();
+    let schedule = NoiseSchedule::new(&config.diffusion);
+    let started = Instant::now();
+
+    let mut order: Vec<usize> = (0..set.n).collect();
+    order.shuffle(&mut ChaCha8Rng::seed_from_u64(train_cfg.seed ^ 0x5eed_5917));
+    let n_val = ((set.n as f64) * train_cfg.validation_fraction).round() as usize;
+    let n_val = n_val.min(set.n.saturating_sub(1));
+    let (val_idx, train_idx) = order.split_at(n_val);
+    let mut train_idx = train_idx.to_vec();
+    // Validation uses fixed noise and steps so its loss is comparable across epochs.
+    let val_batches: Vec<HostBatch> = {
+        let mut rng = ChaCha8Rng::seed_from_u64(train_cfg.seed ^ 0x7a11_da7e);
+        val_idx
+            .chunks(train_cfg.batch_size)
+            .map(|chunk| host_batch(set, chunk, &schedule, config, &mut rng))
+            .collect()
+    };
+
+    let (mut model, mut optimizer, mut history) = match options.resume {
+        Some(state) => {
+            let optimizer = adam(train_cfg)
+                .from_bytes(burn::tensor::Bytes::from_bytes_vec(state.optimizer))
+                .map_err(|e| DiffusionError::Checkpoint {
+                    path: "optimizer.bin".into(),
+                    reason: format!("cannot restore the optimiser state: {e:?}"),
+                })?;
+            (state.model.fork(&device).train(), optimizer, state.history)
+        }
+        None => (
+            TemporalUnet::new(&config.model, &device),
+            adam(train_cfg),
+            Vec::new(),
+        ),
+    };
+    let parameters = model.parameter_count();
+    let first_epoch = history.last().map_or(0, |r| r.epoch + 1);
+    let mut step = history.last().map_or(0, |r| r.step);
+    let batches_per_epoch = train_idx.len().div_ceil(train_cfg.batch_size);
+    let planned_steps = train_cfg.epochs.saturating_sub(first_epoch) * batches_per_epoch;
+    let planned_total = step + planned_steps;
+    observer.on_start(planned_steps, parameters);
+
+    let mut best: Option<(f64, TemporalUnet)> = None;
+    let mut since_best = 0usize;
+    let mut stop = StopReason::Epochs;
+    let weight = loss_weight(config.model.horizon, config.model.state_dim);
+    'epochs: for epoch in first_epoch..train_cfg.epochs {
+        let mut rng =
+            ChaCha8Rng::seed_from_u64(train_cfg.seed.wrapping_add(epoch as u64 * 0x9e37_79b9));
+        train_idx.shuffle(&mut rng);
+        let mut loss_sum = 0f64;
+        let mut loss_count = 0usize;
+        let mut lr = train_cfg.learning_rate;
+        for (batch_no, chunk) in train_idx.chunks(train_cfg.batch_size).enumerate() {
+            let host = host_batch(set, chunk, &schedule, config, &mut rng);
+            let loss = batch_loss(&model, &host, config, &weight, &device);
+            let value = scalar(&loss);
+            if !value.is_finite() {
+                return Err(DiffusionError::NonFiniteLoss {
+                    epoch,
+                    step: batch_no,
+                    loss: value,
+                });
+            }
+            let progress = progress(step, planned_total, started.elapsed(), options.time_budget);
+            lr = train_cfg.lr_at(step, progress);
+            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            model = optimizer.step(lr, model, grads);
+            step += 1;
+            loss_sum += f64::from(value);
+            loss_count += 1;
+            observer.on_step(step, value, lr);
+            if options.time_budget.is_some_and(|b| started.elapsed() >= b) {
+                stop = StopReason::TimeBudget;
+                record_epoch(
+                    &mut history,
+                    observer,
+                    epoch,
+                    step,
+                    loss_sum,
+                    loss_count,
+                    lr,
+                    &model,
+                    &val_batches,
+                    config,
+                    &weight,
+                    started,
+                );
+                consider_best(&mut best, &history, &model);
+                break 'epochs;
+            }
+        }
+        record_epoch(
+            &mut history,
+            observer,
+            epoch,
+            step,
+            loss_sum,
+            loss_count,
+            lr,
+            &model,
+            &val_batches,
+            config,
+            &weight,
+            started,
+        );
+        if consider_best(&mut best, &history, &model) {
+            since_best = 0;
+        } else {
+            since_best += 1;
+            // Early stopping needs a validation loss; a noisy training loss would stop too soon.
+            if !val_batches.is_empty() && since_best >= train_cfg.patience {
+                stop = StopReason::EarlyStopping;
+                break;
+            }
+        }
+    }
+    let optimizer = optimizer
+        .into_bytes()
+        .map_err(|e| DiffusionError::Checkpoint {
+            path: "optimizer.bin".into(),
+            reason: format!("cannot serialise the optimiser state: {e:?}"),
+        })?
+        .to_vec();
+    let model = match best {
+        Some((_, model)) => model,
+        None => model.valid(),
+    };
+    Ok(TrainOutcome {
+        model,
+        optimizer,
+        history,
+        stop,
+        parameters,
+    })
+}
+
+fn adam(cfg: &crate::config::TrainConfig) -> ModuleOptimizer {
+    AdamConfig::new()
+        .with_epsilon(1e-8)
+        .with_grad_clipping(
+            cfg.grad_clip
+                .map(|c| GradientClippingConfig::Norm(c as f32)),
+        )
+        .init()
+}
+
+fn check_compatible(set: &TrainingSet, config: &Config) -> Result<(), DiffusionError> {
+    let m = &config.model;
+    let bad = |what: &str, model: usize, data: usize| {
+        Err(DiffusionError::Config(format!(
+            "model.{what} is {model} but the data has {data}"
+        )))
+    };
+    if m.horizon != set.horizon {
+        return bad("horizon", m.horizon, set.horizon);
+    }
+    if m.state_dim != set.dim {
+        return bad("state_dim", m.state_dim, set.dim);
+    }
+    if m.max_objects != set.max_objects {
+        return bad("max_objects", m.max_objects, set.max_objects);
+    }
+    if m.language_dim != set.language_dim() {
+        return bad("language_dim", m.language_dim, set.language_dim());
+    }
+    Ok(())
+}
+
+fn progress(step: usize, planned: usize, elapsed: Duration, budget: Option<Duration>) -> f64 {
+    let by_steps = step as f64 / planned.max(1) as f64;
+    let by_time = budget.map_or(0.0, |b| elapsed.as_secs_f64() / b.as_secs_f64().max(1e-9));
+    by_steps.max(by_time)
+}
+
+/// The first waypoint is given (inpainted), so its noise is not part of the loss.
+fn loss_weight(horizon: usize, dim: usize) -> Vec<f32> {
+    let mut w = vec![1.0; horizon * dim];
+    w[..dim].fill(0.0);
+    w
+}
+
+fn host_batch(
+    set: &TrainingSet,
+    indices: &[usize],
+    schedule: &NoiseSchedule,
+    config: &Config,
+    rng: &mut ChaCha8Rng,
+) -> HostBatch {
+    let (h, d, k) = (set.horizon, set.dim, set.max_objects);
+    let len = indices.len();
+    let mut batch = HostBatch {
+        x_noisy: Vec::with_capacity(len * h * d),
+        noise: Vec::with_capacity(len * h * d),
+        steps: Vec::with_capacity(len),
+        language: Vec::with_capacity(len * set.language_dim()),
+        objects: Vec::with_capacity(len * k * OBJECT_FEATURES),
+        absent: Vec::with_capacity(len * k),
+        len,
+    };
+    for &i in indices {
+        let t = rng.random_range(0..schedule.steps());
+        let ab = schedule.alphas_cumprod[t];
+        let (a, b) = (ab.sqrt() as f32, (1.0 - ab).sqrt() as f32);
+        let x0 = &set.trajectories[i * h * d..(i + 1) * h * d];
+        for (j, &x) in x0.iter().enumerate() {
+            let eps: f32 = rng.sample(StandardNormal);
+            batch.noise.push(eps);
+            // Inpainting: the first waypoint is the known start, never noised.
+            batch.x_noisy.push(if j < d { x } else { a * x + b * eps });
+        }
+        batch.steps.push(t);
+        let cond = &set.conditioning[set.skill_index[i] as usize];
+        let use_description =
+            cond.utterances.is_empty() || rng.random_bool(config.train.description_probability);
+        let language = if use_description {
+            &cond.description
+        } else {
+            &cond.utterances[rng.random_range(0..cond.utterances.len())]
+        };
+        batch.language.extend_from_slice(language);
+        batch.objects.extend_from_slice(
+            &set.objects[i * k * OBJECT_FEATURES..(i + 1) * k * OBJECT_FEATURES],
+        );
+        batch
+            .absent
+            .extend_from_slice(&set.object_absent[i * k..(i + 1) * k]);
+    }
+    batch
+}
+
+fn batch_loss(
+    model: &TemporalUnet,
+    host: &HostBatch,
+    config: &Config,
+    weight: &[f32],
+    device: &Device,
+) -> Tensor<1> {
+    let m = &config.model;
+    let (b, h, d, k) = (host.len, m.horizon, m.state_dim, m.max_objects);
+    let x = Tensor::<3>::from_data(TensorData::new(host.x_noisy.clone(), [b, h, d]), device);
+    let noise = Tensor::<3>::from_data(TensorData::new(host.noise.clone(), [b, h, d]), device);
+    let cond = Conditioning {
+        language: Tensor::<2>::from_data(
+            TensorData::new(host.language.clone(), [b, m.language_dim]),
+            device,
+        ),
+        objects: Tensor::<3>::from_data(
+            TensorData::new(host.objects.clone(), [b, k, OBJECT_FEATURES]),
+            device,
+        ),
+        object_absent: Tensor::<2, Bool>::from_data(
+            TensorData::new(host.absent.clone(), [b, k]),
+            device,
+        ),
+    };
+    let t = timestep_embedding(&host.steps, m.base_channels, device);
+    let predicted = model.forward(x, t, &cond);
+    let w = Tensor::<3>::from_data(TensorData::new(weight.to_vec(), [1, h, d]), device);
+    let count = (b * (h - 1) * d) as f32;
+    let diff = predicted - noise;
+    (diff.clone() * diff * w).sum().div_scalar(count)
+}
+
+fn scalar(t: &Tensor<1>) -> f32 {
+    t.clone()
+        .into_data()
+        .try_to_vec::<f32>()
+        .ok()
+        .and_then(|v| v.first().copied())
+        .unwrap_or(f32::NAN)
+}
+
+#[allow(clippy::too_many_arguments)]
+fn record_epoch(
+    history: &mut Vec<EpochRecord>,
+    observer: &mut dyn TrainObserver,
+    epoch: usize,
+    step: usize,
+    loss_sum: f64,
+    loss_count: usize,
+    lr: f64,
+    model: &TemporalUnet,
+    val_batches: &[HostBatch],
+    config: &Config,
+    weight: &[f32],
+    started: Instant,
+) {
+    let val_loss = validation_loss(model, val_batches, config, weight);
+    let record = EpochRecord {
+        epoch,
+        step,
+        train_loss: loss_sum / loss_count.max(1) as f64,
+        val_loss,
+        learning_rate: lr,
+        elapsed_s: started.elapsed().as_secs_f64(),
+    };
+    observer.on_epoch(&record);
+    history.push(record);
+}
+
+fn validation_loss(
+    model: &TemporalUnet,
+    batches: &[HostBatch],
+    config: &Config,
+    weight: &[f32],
+) -> Option<f64> {
+    if batches.is_empty() {
+        return None;
+    }
+    let model = model.valid();
+    let device = model_device(&model);
+    let mut total = 0f64;
+    let mut count = 0usize;
+    for batch in batches {
+        total += f64::from(scalar(&batch_loss(&model, batch, config, weight, &device)))
+            * batch.len as f64;
+        count += batch.len;
+    }
+    Some(total / count as f64)
+}
+
+fn model_device(model: &TemporalUnet) -> Device {
+    model.devices().into_iter().next().unwrap_or_default()
+}
+
+/// Keeps the best weights by validation loss (training loss without a validation split).
+fn consider_best(
+    best: &mut Option<(f64, TemporalUnet)>,
+    history: &[EpochRecord],
+    model: &TemporalUnet,
+) -> bool {
+    let Some(last) = history.last() else {
+        return false;
+    };
+    let score = last.val_loss.unwrap_or(last.train_loss);
+    if best.as_ref().is_none_or(|(b, _)| score < *b) {
+        *best = Some((score, model.valid()));
+        true
+    } else {
+        false
+    }
+}

@@ -1,0 +1,457 @@
+//! Tiny-config tests of the diffusion model: shapes, schedule, overfitting, DDIM
+//! determinism, inpainting, checkpoints, skill-set checks, the NaN guard and ranking.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+use burn::prelude::*;
+use drom_core::robot::Aabb;
+use drom_core::{ObjectPose, Waypoint};
+use drom_dataset::Dataset;
+use drom_diffusion::checkpoint::{self, CheckpointManifest};
+use drom_diffusion::train::Quiet;
+use drom_diffusion::{
+    Conditioning, Config, DiffusionError, DiffusionModel, LrSchedule, NoiseSchedule, RankLimits,
+    Rejection, ScheduleKind, SkillConditioning, SkillSource, TemporalUnet, TrainOptions,
+    TrainingSet, rank, train,
+};
+
+const H: usize = 16;
+
+/// Straight reaches from a start to 5 cm above an object, gripper closing halfway.
+fn synthetic_dataset(n: usize) -> Dataset {
+    let mut trajectories = Vec::new();
+    let mut context = Vec::new();
+    let mut context_mask = Vec::new();
+    let mut skill_index = Vec::new();
+    for i in 0..n {
+        let skill = i % 2;
+        let object = [0.4 + 0.05 * i as f32, -0.1 + 0.07 * i as f32, 0.02];
+        let start = [0.3, 0.0, 0.4];
+        let goal = [object[0], object[1], object[2] + 0.05 + 0.05 * skill as f32];
+        for k in 0..H {
+            let s = k as f32 / (H - 1) as f32;
+            for d in 0..3 {
+                trajectories.push(start[d] + s * (goal[d] - start[d]));
+            }
+            trajectories.extend([1.0, 0.0, 0.0, 0.0]);
+            trajectories.push(if k < H / 2 { -1.0 } else { 1.0 });
+        }
+        context.extend([object[0], object[1], object[2], 0.3 * i as f32]);
+        context.extend([0.5, 0.2, 0.02, 0.0]);
+        context_mask.extend([1u8, skill as u8]);
+        skill_index.push(skill as u32);
+    }
+    Dataset {
+        n,
+        horizon: H,
+        n_objects: 2,
+        trajectories,
+        context,
+        context_mask,
+        skill_index,
+        demo_index: vec![0; n],
+    }
+}
+
+fn embedding(seed: u32) -> Vec<f32> {
+    (0..16)
+        .map(|i| ((i as u32 * 7 + seed * 13) % 11) as f32 / 11.0 - 0.5)
+        .collect()
+}
+
+fn training_set(n: usize) -> TrainingSet {
+    let sources = vec![
+        SkillSource {
+            id: "reach".into(),
+            folder_hash: "a".into(),
+            objects: vec!["cube".into()],
+        },
+        SkillSource {
+            id: "hover".into(),
+            folder_hash: "b".into(),
+            objects: vec!["cube".into(), "target".into()],
+        },
+    ];
+    let conditioning = vec![
+        SkillConditioning {
+            id: "reach".into(),
+            description: embedding(1),
+            utterances: vec![embedding(2)],
+        },
+        SkillConditioning {
+            id: "hover".into(),
+            description: embedding(3),
+            utterances: vec![embedding(4)],
+        },
+    ];
+    TrainingSet::from_parts(&synthetic_dataset(n), sources, conditioning, "hash".into()).unwrap()
+}
+
+fn device() -> Device {
+    Device::default()
+}
+
+fn manifest_for(set: &TrainingSet, config: &Config) -> CheckpointManifest {
+    CheckpointManifest {
+        format: checkpoint::CHECKPOINT_FORMAT,
+        config: config.clone(),
+        normalizer: set.normalizer.clone(),
+        skills: set.skills.clone(),
+        skill_set_hash: set.skill_set_hash.clone(),
+        parameters: 0,
+        epochs: 0,
+        steps: 0,
+        stop: drom_diffusion::StopReason::Epochs,
+        final_train_loss: 0.0,
+        final_val_loss: None,
+        best_loss: 0.0,
+        elapsed_s: 0.0,
+    }
+}
+
+fn start() -> Waypoint {
+    Waypoint([0.3, 0.0, 0.4, 1.0, 0.0, 0.0, 0.0, -1.0])
+}
+
+fn untrained_model() -> (DiffusionModel, TrainingSet) {
+    let set = training_set(4);
+    let config = Config::tiny();
+    let model = TemporalUnet::new(&config.model, &device());
+    (
+        DiffusionModel::new(model, manifest_for(&set, &config), device()),
+        set,
+    )
+}
+
+#[test]
+fn denoiser_keeps_the_trajectory_shape() {
+    let config = Config::tiny();
+    let device = device();
+    let model = TemporalUnet::new(&config.model, &device);
+    let b = 3;
+    let x = Tensor::<3>::random(
+        [b, H, 8],
+        burn::tensor::Distribution::Normal(0.0, 1.0),
+        &device,
+    );
+    let cond = Conditioning {
+        language: Tensor::<2>::zeros([b, 16], &device),
+        objects: Tensor::<3>::zeros([b, 2, 5], &device),
+        object_absent: Tensor::<2, Bool>::from_data(
+            TensorData::new(vec![false, true, false, false, true, true], [b, 2]),
+            &device,
+        ),
+    };
+    let t =
+        drom_diffusion::model::timestep_embedding(&[0, 5, 19], config.model.base_channels, &device);
+    let out = model.forward(x, t, &cond);
+    assert_eq!(out.dims(), [b, H, 8]);
+    let values = out.into_data().try_to_vec::<f32>().unwrap();
+    assert!(values.iter().all(|v| v.is_finite()));
+    assert!(model.parameter_count() > 1000);
+}
+
+#[test]
+fn alpha_bar_decreases_monotonically() {
+    for schedule in [
+        ScheduleKind::Exponential {
+            beta_start: 1e-4,
+            beta_end: 1.0,
+        },
+        ScheduleKind::Cosine { s: 0.008 },
+    ] {
+        let config = drom_diffusion::DiffusionConfig {
+            steps: 100,
+            schedule,
+            ddim_steps: 25,
+        };
+        let s = NoiseSchedule::new(&config);
+        assert_eq!(s.alphas_cumprod.len(), 100);
+        assert!(
+            s.alphas_cumprod.windows(2).all(|w| w[1] < w[0]),
+            "{:?}",
+            config.schedule
+        );
+        assert!(s.alphas_cumprod[0] > 0.99 && *s.alphas_cumprod.last().unwrap() < 0.05);
+        assert!(*s.alphas_cumprod.last().unwrap() > 0.0);
+        let ts = s.ddim_timesteps(25);
+        assert_eq!((ts.len(), ts[0], ts[24]), (25, 99, 0));
+    }
+}
+
+#[test]
+fn training_overfits_four_trajectories() {
+    let set = training_set(4);
+    let mut config = Config::tiny();
+    // The cosine schedule: MPD's exponential one spends most steps at tiny noise, where
+    // ε is hard to predict, so its loss plateaus higher (while x̂₀ is still accurate).
+    config.diffusion.schedule = ScheduleKind::Cosine { s: 0.008 };
+    config.train.epochs = 700;
+    config.train.learning_rate = 2e-3;
+    config.train.lr_schedule = LrSchedule::Constant;
+    let options = TrainOptions {
+        device: device(),
+        time_budget: None,
+        resume: None,
+    };
+    let outcome = train(&set, &config, options, &mut Quiet).unwrap();
+    let losses: Vec<f64> = outcome.history.iter().map(|r| r.train_loss).collect();
+    let first: f64 = losses[..10].iter().sum::<f64>() / 10.0;
+    let last: f64 = losses[losses.len() - 20..].iter().sum::<f64>() / 20.0;
+    assert!(
+        last * 10.0 < first,
+        "loss fell only from {first:.4} to {last:.4}"
+    );
+}
+
+#[test]
+fn ddim_with_the_same_seed_gives_the_same_trajectories() {
+    let (model, _) = untrained_model();
+    let objects = [ObjectPose {
+        position: [0.45, 0.0, 0.02],
+        yaw_rad: 0.2,
+    }];
+    let a = model
+        .sample("reach", &embedding(1), &objects, &start(), 3, 7)
+        .unwrap();
+    let b = model
+        .sample("reach", &embedding(1), &objects, &start(), 3, 7)
+        .unwrap();
+    let c = model
+        .sample("reach", &embedding(1), &objects, &start(), 3, 8)
+        .unwrap();
+    assert_eq!(a, b);
+    assert_ne!(a, c);
+    assert_eq!((a.len(), a[0].len()), (3, H));
+}
+
+#[test]
+fn inpainting_keeps_the_first_waypoint() {
+    let (model, _) = untrained_model();
+    let objects = [ObjectPose {
+        position: [0.45, 0.0, 0.02],
+        yaw_rad: 0.2,
+    }];
+    let start = Waypoint([0.35, -0.05, 0.42, 0.9238795, 0.0, 0.3826834, 0.0, -1.0]);
+    for candidate in model
+        .sample("reach", &embedding(1), &objects, &start, 4, 1)
+        .unwrap()
+    {
+        for (got, want) in candidate[0].0.iter().zip(start.0) {
+            assert!(
+                (got - want).abs() < 1e-5,
+                "{:?} vs {:?}",
+                candidate[0],
+                start
+            );
+        }
+    }
+}
+
+#[test]
+fn sampling_rejects_bad_requests() {
+    let (model, _) = untrained_model();
+    let one = [ObjectPose {
+        position: [0.45, 0.0, 0.02],
+        yaw_rad: 0.0,
+    }];
+    let err = model
+        .sample("hover", &embedding(1), &one, &start(), 2, 0)
+        .unwrap_err();
+    assert!(err.to_string().contains("acts on 2 object(s)"), "{err}");
+    let err = model
+        .sample("fly", &embedding(1), &one, &start(), 2, 0)
+        .unwrap_err();
+    assert!(matches!(err, DiffusionError::UnknownSkill { .. }), "{err}");
+    assert!(err.to_string().contains("reach, hover"));
+    let err = model
+        .sample("reach", &[0.0; 3], &one, &start(), 2, 0)
+        .unwrap_err();
+    assert!(err.to_string().contains("expects 16"), "{err}");
+}
+
+#[test]
+fn checkpoint_round_trip_gives_identical_outputs() {
+    let set = training_set(4);
+    let mut config = Config::tiny();
+    config.train.epochs = 3;
+    let options = TrainOptions {
+        device: device(),
+        time_budget: None,
+        resume: None,
+    };
+    let outcome = train(&set, &config, options, &mut Quiet).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let manifest = manifest_for(&set, &config);
+    checkpoint::save(
+        dir.path(),
+        &outcome.model,
+        &outcome.optimizer,
+        &outcome.history,
+        &manifest,
+    )
+    .unwrap();
+    let (loaded, loaded_manifest) = checkpoint::load(dir.path(), &device()).unwrap();
+    assert_eq!(loaded_manifest, manifest);
+    let objects = [ObjectPose {
+        position: [0.5, 0.1, 0.02],
+        yaw_rad: 0.0,
+    }];
+    let original = DiffusionModel::new(outcome.model, manifest.clone(), device());
+    let reloaded = DiffusionModel::new(loaded, loaded_manifest, device());
+    let a = original
+        .sample("reach", &embedding(2), &objects, &start(), 2, 3)
+        .unwrap();
+    let b = reloaded
+        .sample("reach", &embedding(2), &objects, &start(), 2, 3)
+        .unwrap();
+    assert_eq!(a, b);
+
+    // Resuming continues the history where it stopped.
+    let (state, _) = checkpoint::load_resume(dir.path(), &device()).unwrap();
+    assert_eq!(state.history.len(), 3);
+    config.train.epochs = 5;
+    let options = TrainOptions {
+        device: device(),
+        time_budget: None,
+        resume: Some(state),
+    };
+    let resumed = train(&set, &config, options, &mut Quiet).unwrap();
+    let epochs: Vec<usize> = resumed.history.iter().map(|r| r.epoch).collect();
+    assert_eq!(epochs, vec![0, 1, 2, 3, 4]);
+}
+
+#[test]
+fn a_checkpoint_for_other_skills_is_refused() {
+    let set = training_set(4);
+    let manifest = manifest_for(&set, &Config::tiny());
+    let dir = std::path::Path::new("models/diffusion/default");
+    let registry = vec![
+        ("reach".to_string(), "a".to_string()),
+        ("stack".to_string(), "c".to_string()),
+    ];
+    let err = checkpoint::check_skill_set(&manifest, dir, &registry).unwrap_err();
+    let text = err.to_string();
+    assert!(
+        text.contains("not in the model: stack") && text.contains("not in the registry: hover"),
+        "{text}"
+    );
+    assert!(text.contains("drom train"), "{text}");
+    let registry = vec![
+        ("reach".to_string(), "changed".to_string()),
+        ("hover".to_string(), "b".to_string()),
+    ];
+    let diff = checkpoint::check_skill_set(&manifest, dir, &registry).unwrap();
+    assert_eq!(diff.changed, vec!["reach".to_string()]);
+}
+
+#[test]
+fn a_missing_checkpoint_says_how_to_make_one() {
+    let dir = tempfile::tempdir().unwrap();
+    let err = checkpoint::load(dir.path(), &device()).unwrap_err();
+    assert!(err.to_string().contains("drom train"), "{err}");
+}
+
+#[test]
+fn a_diverging_run_stops_with_an_error() {
+    let set = training_set(4);
+    let mut config = Config::tiny();
+    config.train.epochs = 50;
+    config.train.learning_rate = 1e30;
+    config.train.grad_clip = None;
+    let options = TrainOptions {
+        device: device(),
+        time_budget: None,
+        resume: None,
+    };
+    match train(&set, &config, options, &mut Quiet) {
+        Err(DiffusionError::NonFiniteLoss { .. }) => {}
+        Err(other) => panic!("expected a non-finite loss error, got {other}"),
+        Ok(_) => panic!("a learning rate of 1e30 trained without diverging"),
+    }
+}
+
+#[test]
+fn a_nan_in_the_data_is_refused_before_training() {
+    let mut dataset = synthetic_dataset(4);
+    dataset.trajectories[10] = f32::NAN;
+    let set = training_set(4);
+    let sources = set.skills.iter().map(|s| SkillSource {
+        id: s.id.clone(),
+        folder_hash: s.folder_hash.clone(),
+        objects: s.objects.clone(),
+    });
+    let err = TrainingSet::from_parts(
+        &dataset,
+        sources.collect(),
+        set.conditioning.clone(),
+        "h".into(),
+    );
+    assert!(err.err().unwrap().to_string().contains("non-finite"));
+}
+
+fn line(from: [f64; 3], to: [f64; 3], n: usize, close_at: usize) -> Vec<Waypoint> {
+    (0..n)
+        .map(|k| {
+            let s = k as f64 / (n - 1) as f64;
+            let p: Vec<f64> = (0..3).map(|d| from[d] + s * (to[d] - from[d])).collect();
+            Waypoint([
+                p[0],
+                p[1],
+                p[2],
+                0.0,
+                0.0,
+                0.0,
+                1.0,
+                if k < close_at { -1.0 } else { 1.0 },
+            ])
+        })
+        .collect()
+}
+
+#[test]
+fn ranking_rejects_unsafe_candidates_and_picks_the_consensus() {
+    let limits = RankLimits {
+        workspace: Aabb {
+            min: [0.0, -0.5, 0.0],
+            max: [0.8, 0.5, 0.8],
+        },
+        max_step_m: 0.05,
+        gripper_pattern: vec![-1, 1],
+    };
+    let candidates = vec![
+        line([0.3, 0.0, 0.4], [0.5, 0.0, 0.1], 16, 8),
+        line([0.3, 0.0, 0.4], [0.9, 0.0, 0.1], 16, 8), // leaves the box
+        line([0.3, 0.0, 0.4], [0.51, 0.0, 0.1], 16, 8),
+        line([0.3, 0.0, 0.4], [0.5, 0.0, 0.1], 16, 16), // never closes
+        line([0.3, 0.0, 0.4], [0.3, 0.0, 0.4], 16, 8)
+            .into_iter()
+            .enumerate()
+            .map(|(i, mut w)| {
+                if i == 9 {
+                    w.0[1] = 0.2;
+                }
+                w
+            })
+            .collect(), // jumps
+        line([0.3, 0.0, 0.4], [0.6, 0.1, 0.1], 16, 8),  // accepted outlier
+    ];
+    let ranked = rank(candidates, &limits);
+    let reasons: Vec<Option<&Rejection>> = ranked
+        .candidates
+        .iter()
+        .map(|c| c.rejection.as_ref())
+        .collect();
+    assert!(matches!(reasons[1], Some(Rejection::Workspace { .. })));
+    assert!(matches!(reasons[3], Some(Rejection::Gripper { .. })));
+    assert!(
+        matches!(reasons[4], Some(Rejection::Jump { waypoint: 9, .. })),
+        "{:?}",
+        reasons[4]
+    );
+    assert_eq!(ranked.accepted(), 3);
+    assert!(
+        ranked.best == Some(0) || ranked.best == Some(2),
+        "{:?}",
+        ranked.best
+    );
+}
