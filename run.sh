@@ -78,7 +78,19 @@ demo() {
         echo "\$ drom classify \"$request\""
         "$drom" classify "$request" --top 3
     done
-    say "done: datasets in $DROM_HOME/datasets, plots in $DROM_HOME/plots"
+    # The diffusion model: trained once (a short CPU budget; see README for longer runs),
+    # then reused. DROM_DEMO_TRAIN sets the budget.
+    local model="$DROM_HOME/models/diffusion/default"
+    if [ ! -f "$model/manifest.json" ]; then
+        say "training the diffusion model (${DROM_DEMO_TRAIN:-10m} budget; cached in $model)"
+        "$drom" train --time-budget "${DROM_DEMO_TRAIN:-10m}"
+    else
+        say "using the trained diffusion model in $model"
+    fi
+    say "generating 10 candidates for two skills"
+    "$drom" generate --skill pick_cube --object 0.35,0.05,0.02,30 --n 10 || true
+    "$drom" generate --skill stack_cube --object 0.4,0.08,0.0,15 --n 10 || true
+    say "done: datasets in $DROM_HOME/datasets, plots in $DROM_HOME/plots, model in $model"
 }
 
 tests() {

@@ -1,6 +1,7 @@
 //! `drom train`, `drom generate` and `drom eval kinematic`: the diffusion model from the
 //! command line.
 
+use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
@@ -131,12 +132,24 @@ struct Bar {
     budget: Option<Duration>,
     started: Instant,
     last_loss: f32,
+    /// Without a terminal the bar draws nothing; epoch lines then go to stderr as text.
+    plain: bool,
+}
+
+impl Bar {
+    fn line(&self, text: String) {
+        if self.plain {
+            eprintln!("{text}");
+        } else {
+            self.bar.println(text);
+        }
+    }
 }
 
 impl TrainObserver for Bar {
     fn on_start(&mut self, planned_steps: usize, parameters: usize) {
         self.bar.set_length(planned_steps as u64);
-        self.bar.println(format!(
+        self.line(format!(
             "training {parameters} parameters for up to {planned_steps} steps"
         ));
     }
@@ -169,7 +182,7 @@ impl TrainObserver for Bar {
             .val_loss
             .map(|v| format!(" val {v:.4}"))
             .unwrap_or_default();
-        self.bar.println(format!(
+        self.line(format!(
             "epoch {:>4}  train {:.4}{val}  ({:.0}s)",
             r.epoch, r.train_loss, r.elapsed_s
         ));
@@ -253,6 +266,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         budget: args.time_budget,
         started,
         last_loss: f32::NAN,
+        plain: !cli.json && !std::io::stderr().is_terminal(),
     };
     let options = TrainOptions {
         device,
@@ -425,7 +439,7 @@ pub struct GenerateArgs {
     /// An object pose `x,y,z,yaw_deg`, one per object the skill acts on, in its order.
     #[arg(long = "object", value_parser = parse_object)]
     objects: Vec<ObjectPose>,
-    /// Start pose `x,y,z` or `x,y,z,qx,qy,qz,qw` (default: the robot's home, gripper open).
+    /// Start pose `x,y,z` or `x,y,z,qx,qy,qz,qw` (default: the robot's home); the gripper starts as in the skill's data.
     #[arg(long, value_parser = parse_start)]
     start: Option<Waypoint>,
     /// Condition on this request's embedding instead of the skill's description.
@@ -494,13 +508,23 @@ pub fn generate(cli: &Cli, args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         .robots
         .get(&skill.spec.robot)
         .ok_or_else(|| anyhow!("robot `{}` is not loaded", skill.spec.robot))?;
-    let home = Waypoint::from_pose(&robot.home, -1.0);
+    // The skill's data says how the gripper starts (a stack starts holding the cube).
+    let gripper = ready
+        .model
+        .skill(&args.skill)?
+        .gripper_pattern
+        .first()
+        .map_or(-1.0, |&g| f64::from(g));
+    let home = Waypoint::from_pose(&robot.home, gripper);
     let start = match args.start {
         // Position only: keep the home orientation.
         Some(w) if w.0[3].is_nan() => Waypoint([
-            w.0[0], w.0[1], w.0[2], home.0[3], home.0[4], home.0[5], home.0[6], -1.0,
+            w.0[0], w.0[1], w.0[2], home.0[3], home.0[4], home.0[5], home.0[6], gripper,
         ]),
-        Some(w) => w,
+        Some(mut w) => {
+            w.0[7] = gripper;
+            w
+        }
         None => home,
     };
     let text = args

@@ -228,3 +228,143 @@ fn classify_without_the_model_says_how_to_install_it() {
         "{err}"
     );
 }
+
+/// Two bundled skills in a fresh folder, so augmenting and training take seconds.
+fn two_skills(dir: &Path) -> PathBuf {
+    let skills = dir.join("skills");
+    for id in ["pick_cube", "button"] {
+        copy_dir(&root().join("skills").join(id), &skills.join(id));
+    }
+    skills
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+#[test]
+fn train_generate_and_eval_kinematic_with_a_tiny_model() {
+    let home = tempfile::tempdir().unwrap();
+    let skills = two_skills(home.path());
+    let config = root().join("tests/data/diffusion_tiny.yaml");
+    let train = drom(
+        home.path(),
+        &skills,
+        &[
+            "train",
+            "--config",
+            config.to_str().unwrap(),
+            "--epochs",
+            "1",
+            "--json",
+        ],
+    );
+    assert!(train.status.success(), "{}", text(&train.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&train.stdout).unwrap();
+    assert_eq!(report["epochs"], 1);
+    let model = home.path().join("models/diffusion/default");
+    for file in [
+        "manifest.json",
+        "model.safetensors",
+        "optimizer.bin",
+        "loss.csv",
+        "loss.png",
+    ] {
+        assert!(model.join(file).is_file(), "{file} missing");
+    }
+
+    let out = home.path().join("candidates.json");
+    let generate = drom(
+        home.path(),
+        &skills,
+        &[
+            "generate",
+            "--skill",
+            "pick_cube",
+            "--object",
+            "0.4,0.0,0.02,30",
+            "--n",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+        ],
+    );
+    // An untrained model may have every candidate rejected (exit code 1), but it must run.
+    assert!(
+        generate.status.code().is_some_and(|c| c <= 1),
+        "{}",
+        text(&generate.stderr)
+    );
+    let written: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    assert_eq!(written["candidates"].as_array().unwrap().len(), 3);
+    assert_eq!(
+        written["candidates"][0]["waypoints"]
+            .as_array()
+            .unwrap()
+            .len(),
+        64
+    );
+    assert!(home.path().join("plots/generate-pick_cube.png").is_file());
+
+    let wrong = drom(
+        home.path(),
+        &skills,
+        &["generate", "--skill", "pick_cube", "--n", "2"],
+    );
+    assert!(!wrong.status.success());
+    assert!(
+        text(&wrong.stderr).contains("acts on 1 object(s)"),
+        "{}",
+        text(&wrong.stderr)
+    );
+
+    let eval = drom(
+        home.path(),
+        &skills,
+        &[
+            "eval",
+            "kinematic",
+            "--cases",
+            "2",
+            "--n",
+            "2",
+            "--workspace",
+            "both",
+            "--json",
+        ],
+    );
+    assert!(eval.status.success(), "{}", text(&eval.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    for set in ["in-range", "expanded"] {
+        let rows = report[set].as_array().unwrap();
+        assert_eq!(rows.len(), 2);
+        assert!(
+            rows.iter()
+                .all(|r| r["cases"] == 2 && r["median_goal_error_mm"].as_f64().is_some())
+        );
+    }
+
+    // Removing a skill the model was trained on makes the checkpoint unusable, clearly.
+    std::fs::remove_dir_all(skills.join("button")).unwrap();
+    let refused = drom(
+        home.path(),
+        &skills,
+        &["generate", "--skill", "pick_cube", "--object", "0.4,0,0.02"],
+    );
+    assert!(!refused.status.success());
+    let stderr = text(&refused.stderr);
+    assert!(
+        stderr.contains("different skill set") && stderr.contains("button"),
+        "{stderr}"
+    );
+}
