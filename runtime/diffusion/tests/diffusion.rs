@@ -455,3 +455,37 @@ fn ranking_rejects_unsafe_candidates_and_picks_the_consensus() {
         ranked.best
     );
 }
+
+#[test]
+fn the_learning_rate_warms_up_then_decays_to_its_floor() {
+    let train = drom_diffusion::TrainConfig::fast();
+    let (warmup, floor) = match train.lr_schedule {
+        LrSchedule::WarmupCosine {
+            warmup_steps,
+            min_factor,
+        } => (warmup_steps, min_factor),
+        LrSchedule::Constant => panic!("the fast schedule warms up"),
+    };
+    assert!(train.lr_at(0, 0.0) < train.learning_rate / 10.0);
+    assert!((train.lr_at(warmup, 0.0) - train.learning_rate).abs() < 1e-12);
+    assert!((train.lr_at(10 * warmup, 1.0) - train.learning_rate * floor).abs() < 1e-12);
+    assert!(train.lr_at(10 * warmup, 0.5) < train.learning_rate);
+    assert_eq!(drom_diffusion::TrainConfig::paper().lr_at(123, 0.7), 1e-5);
+}
+
+#[test]
+fn a_config_file_with_an_unknown_key_or_bad_sizes_is_refused() {
+    let mut text = serde_yaml::to_string(&Config::tiny()).unwrap();
+    assert_eq!(Config::from_yaml(&text).unwrap(), Config::tiny());
+    text = text.replace("kernel_size: 3", "kernel_size: 4");
+    assert!(
+        Config::from_yaml(&text)
+            .unwrap_err()
+            .to_string()
+            .contains("kernel_size")
+    );
+    let unknown = serde_yaml::to_string(&Config::tiny())
+        .unwrap()
+        .replace("horizon:", "horizn:");
+    assert!(Config::from_yaml(&unknown).is_err());
+}
