@@ -140,7 +140,7 @@ pub fn train(
     let mut since_best = 0usize;
     let mut stop = StopReason::Epochs;
     let weight = loss_weight(config.model.horizon, config.model.state_dim);
-    'epochs: for epoch in first_epoch..train_cfg.epochs {
+    for epoch in first_epoch..train_cfg.epochs {
         let mut rng =
             ChaCha8Rng::seed_from_u64(train_cfg.seed.wrapping_add(epoch as u64 * 0x9e37_79b9));
         train_idx.shuffle(&mut rng);
@@ -168,22 +168,7 @@ pub fn train(
             observer.on_step(step, value, lr);
             if options.time_budget.is_some_and(|b| started.elapsed() >= b) {
                 stop = StopReason::TimeBudget;
-                record_epoch(
-                    &mut history,
-                    observer,
-                    epoch,
-                    step,
-                    loss_sum,
-                    loss_count,
-                    lr,
-                    &model,
-                    &val_batches,
-                    config,
-                    &weight,
-                    started,
-                );
-                consider_best(&mut best, &history, &model);
-                break 'epochs;
+                break;
             }
         }
         record_epoch(
@@ -200,7 +185,11 @@ pub fn train(
             &weight,
             started,
         );
-        if consider_best(&mut best, &history, &model) {
+        let improved = consider_best(&mut best, &history, &model);
+        if stop == StopReason::TimeBudget {
+            break;
+        }
+        if improved {
             since_best = 0;
         } else {
             since_best += 1;
