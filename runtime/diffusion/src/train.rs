@@ -130,6 +130,8 @@ pub fn train(
     };
     let parameters = model.parameter_count();
     let first_epoch = history.last().map_or(0, |r| r.epoch + 1);
+    // A resumed run's records continue the earlier run's clock.
+    let (resumed_records, earlier_s) = (history.len(), history.last().map_or(0.0, |r| r.elapsed_s));
     let mut step = history.last().map_or(0, |r| r.step);
     let batches_per_epoch = train_idx.len().div_ceil(train_cfg.batch_size);
     let planned_steps = train_cfg.epochs.saturating_sub(first_epoch) * batches_per_epoch;
@@ -199,6 +201,9 @@ pub fn train(
                 break;
             }
         }
+    }
+    for record in &mut history[resumed_records..] {
+        record.elapsed_s += earlier_s;
     }
     let optimizer = optimizer
         .into_bytes()

@@ -307,8 +307,9 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     assert_eq!(a, b);
 
     // Resuming continues the history where it stopped.
-    let (state, _) = checkpoint::load_resume(dir.path(), &device()).unwrap();
+    let (mut state, _) = checkpoint::load_resume(dir.path(), &device()).unwrap();
     assert_eq!(state.history.len(), 3);
+    state.history.iter_mut().for_each(|r| r.elapsed_s += 1000.0);
     config.train.epochs = 5;
     let options = TrainOptions {
         device: device(),
@@ -318,6 +319,12 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     let resumed = train(&set, &config, options, &mut Quiet).unwrap();
     let epochs: Vec<usize> = resumed.history.iter().map(|r| r.epoch).collect();
     assert_eq!(epochs, vec![0, 1, 2, 3, 4]);
+    // The resumed epochs continue the earlier run's clock (here 1000 s in).
+    assert!(
+        resumed.history[3..].iter().all(|r| r.elapsed_s >= 1000.0),
+        "{:?}",
+        resumed.history
+    );
 }
 
 #[test]
