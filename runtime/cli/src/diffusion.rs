@@ -103,7 +103,7 @@ pub fn parse_duration(text: &str) -> Result<Duration, String> {
 }
 
 /// Loads the MiniLM encoder and embeds each skill's description and utterances.
-fn skill_conditioning(skills: &[Skill]) -> anyhow::Result<(Encoder, Vec<SkillConditioning>)> {
+fn skill_conditioning(skills: &[Skill]) -> anyhow::Result<Vec<SkillConditioning>> {
     let home = drom_home();
     let encoder = Encoder::load(&default_model_dir(&home), &Device::flex())?;
     let utterances = embed_utterances(skills, &encoder, &home)?;
@@ -118,7 +118,7 @@ fn skill_conditioning(skills: &[Skill]) -> anyhow::Result<(Encoder, Vec<SkillCon
             utterances,
         })
         .collect();
-    Ok((encoder, conditioning))
+    Ok(conditioning)
 }
 
 fn read_manifest(path: &Path) -> anyhow::Result<Manifest> {
@@ -246,7 +246,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     if let Some(seed) = args.seed {
         config.train.seed = seed;
     }
-    let (_, conditioning) = skill_conditioning(&loaded.skills.skills)?;
+    let conditioning = skill_conditioning(&loaded.skills.skills)?;
     let set = TrainingSet::new(&dataset, &manifest, conditioning)?;
 
     let bar = if cli.json {

@@ -368,3 +368,50 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
         "{stderr}"
     );
 }
+
+#[test]
+fn bad_diffusion_arguments_are_named() {
+    let home = tempfile::tempdir().unwrap();
+    let skills = root().join("skills");
+    let budget = drom(home.path(), &skills, &["train", "--time-budget", "5x"]);
+    assert!(!budget.status.success());
+    assert!(
+        text(&budget.stderr).contains("unknown unit `x`"),
+        "{}",
+        text(&budget.stderr)
+    );
+    let object = drom(
+        home.path(),
+        &skills,
+        &["generate", "--skill", "pick_cube", "--object", "0.4,0.1"],
+    );
+    assert!(!object.status.success());
+    assert!(
+        text(&object.stderr).contains("expected x,y,z or x,y,z,yaw_deg"),
+        "{}",
+        text(&object.stderr)
+    );
+    let nan = drom(
+        home.path(),
+        &skills,
+        &["generate", "--skill", "pick_cube", "--object", "0.4,NaN,0"],
+    );
+    assert!(
+        text(&nan.stderr).contains("not a finite number"),
+        "{}",
+        text(&nan.stderr)
+    );
+    let config = home.path().join("bad.yaml");
+    std::fs::write(&config, "model: {horizon: 64}\n").unwrap();
+    let bad = drom(
+        home.path(),
+        &skills,
+        &["train", "--config", config.to_str().unwrap()],
+    );
+    assert!(!bad.status.success());
+    let stderr = text(&bad.stderr);
+    assert!(
+        stderr.contains("bad.yaml") && stderr.contains("missing field"),
+        "{stderr}"
+    );
+}

@@ -123,7 +123,11 @@ pub fn train(
             (state.model.fork(&device).train(), optimizer, state.history)
         }
         None => (
-            TemporalUnet::new(&config.model, &device),
+            {
+                // Weight initialisation draws from the backend's generator: seed it too.
+                device.seed(train_cfg.seed);
+                TemporalUnet::new(&config.model, &device)
+            },
             adam(train_cfg),
             Vec::new(),
         ),
