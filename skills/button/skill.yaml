@@ -20,3 +20,5 @@ augmentation:
       x: [0.35, 0.60]
       y: [0.0, 0.25]
       z: [0.55, 0.75]
+# Symbolic semantics for the planner: what must hold before, what holds after.
+requires: [hand_empty]

@@ -22,6 +22,9 @@ augmentation:
     jitter_m: 0.02
     jitter_deg: 5.0
     frame: anchor
+# Symbolic semantics for the planner: what must hold before, what holds after.
+requires: [hand_empty]
+effects: [not drawer_open]
 planner:
   examples:
     - query: "Close the drawer"

@@ -22,3 +22,5 @@ augmentation:
     jitter_m: 0.005
     jitter_deg: 2.0
     frame: anchor
+# Symbolic semantics for the planner: what must hold before, what holds after.
+requires: [hand_empty]

@@ -20,6 +20,9 @@ augmentation:
       x: [0.22, 0.40]
       y: [-0.15, 0.15]
       z: [0.35, 0.50]
+# Symbolic semantics for the planner: what must hold before, what holds after.
+requires: [hand_empty]
+effects: [handle_grasped, not hand_empty]
 planner:
   examples:
     - query: "Open the drawer"

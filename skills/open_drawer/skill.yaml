@@ -22,3 +22,6 @@ augmentation:
     jitter_m: 0.003
     jitter_deg: 1.0
     frame: anchor
+# Symbolic semantics for the planner: what must hold before, what holds after.
+requires: [handle_grasped]
+effects: [drawer_open, not handle_grasped, hand_empty]

@@ -26,6 +26,9 @@ augmentation:
       x: [0.22, 0.40]
       y: [-0.15, 0.15]
       z: [0.35, 0.50]
+# Symbolic semantics for the planner: what must hold before, what holds after.
+requires: [hand_empty]
+effects: [holding(object), not hand_empty]
 planner:
   examples:
     - query: "Pick up the red cube"

@@ -20,3 +20,6 @@ augmentation:
       x: [0.3, 0.7]
       y: [0.3, 0.45]
       z: [0.28, 0.36]
+# Symbolic semantics for the planner: what must hold before, what holds after.
+requires: [holding(_)]
+effects: [not holding(_), hand_empty]

@@ -20,6 +20,8 @@ augmentation:
       x: [0.3, 0.7]
       y: [0.3, 0.45]
       z: [0.20, 0.30]
+# Symbolic semantics for the planner: what must hold before, what holds after.
+requires: [holding(_)]
 planner:
   examples:
     - query: "Pour the water into the bowl"

@@ -26,6 +26,9 @@ augmentation:
       x: [0.2, 0.5]
       y: [-0.1, 0.1]
       z: [0.14, 0.22]
+# Symbolic semantics for the planner: what must hold before, what holds after.
+requires: [holding(_)]
+effects: [not holding(_), hand_empty]
 planner:
   examples:
     - query: "Stack the green cube on the yellow"

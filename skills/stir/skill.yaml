@@ -25,3 +25,4 @@ augmentation:
       x: [0.35, 0.60]
       y: [0.0, 0.25]
       z: [0.55, 0.75]
+# Symbolic semantics for the planner: none; the tool starts in the gripper.

@@ -8,6 +8,7 @@
 //! - [`skill`]: skill folders (`skill.yaml`, `demos/*.csv` with their sidecars,
 //!   `utterances.txt`) parsed into [`skill::Skill`]s; [`skill::load_skills`] returns what
 //!   loaded *and* what failed, so one broken folder never takes the others down.
+//! - [`semantics`]: a skill's symbolic `requires` / `effects`, for plan checking.
 //! - [`robot`]: `robots/<id>/robot.yaml`, the robot's declared workspace and home pose.
 //! - [`Error`]: one error type that always says where (file, line, field) and what.
 //!
@@ -31,11 +32,12 @@ pub mod hash;
 mod pose;
 pub mod robot;
 mod scene;
+pub mod semantics;
 pub mod skill;
 mod trajectory;
 mod yaml_lines;
 
 pub use error::{Error, Location};
 pub use pose::{ObjectPose, Pose};
-pub use scene::{ObjectId, Scene, SceneObject};
+pub use scene::{ObjectId, Scene, SceneFile, SceneObject};
 pub use trajectory::{DEFAULT_HORIZON, Trajectory, TrajectoryDefect, Waypoint, gripper_pattern};

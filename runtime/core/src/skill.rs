@@ -12,6 +12,7 @@ use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
 use crate::robot::{BoxFile, RobotSet, check_box};
+use crate::semantics::Literal;
 use crate::yaml_lines::{Step, check_range, field_location, line_of};
 use crate::{Error, Location, ObjectPose, Pose};
 
@@ -183,6 +184,10 @@ pub struct SkillSpec {
     pub augmentation: AugmentationSettings,
     /// Few-shot planner examples.
     pub planner_examples: Vec<PlannerExample>,
+    /// Symbolic facts that must hold before the skill runs (empty: none checked).
+    pub requires: Vec<Literal>,
+    /// Facts the skill makes true (or, negated, false).
+    pub effects: Vec<Literal>,
 }
 
 impl SkillSpec {
@@ -365,6 +370,10 @@ struct SkillFile {
     augmentation: AugmentationFile,
     #[serde(default)]
     planner: PlannerFile,
+    #[serde(default)]
+    requires: Vec<String>,
+    #[serde(default)]
+    effects: Vec<String>,
 }
 
 #[derive(Deserialize)]
@@ -729,6 +738,31 @@ fn validate_spec(
         },
         max_attempts: aug.max_attempts,
     };
+    let slot_names: Vec<&str> = objects.iter().map(|slot| slot.name.as_str()).collect();
+    let parse_literals = |field: &str, texts: &[String]| -> Result<Vec<Literal>, Error> {
+        texts
+            .iter()
+            .enumerate()
+            .map(|(index, literal)| {
+                Literal::parse(literal, &slot_names).map_err(|why| {
+                    Error::invalid(
+                        Location::at(
+                            path,
+                            field_location(path, text, &[], field).line,
+                            format!("{field}[{index}]"),
+                        ),
+                        format!(
+                            "a literal `name`, `name(slot)` or `not ...` over the slots ({})",
+                            slot_names.join(", ")
+                        ),
+                        why,
+                    )
+                })
+            })
+            .collect()
+    };
+    let requires = parse_literals("requires", &file.requires)?;
+    let effects = parse_literals("effects", &file.effects)?;
     let spec = SkillSpec {
         id: SkillId(file.id),
         robot: file.robot,
@@ -739,6 +773,8 @@ fn validate_spec(
         dmp,
         augmentation,
         planner_examples: file.planner.examples,
+        requires,
+        effects,
     };
     Ok(spec)
 }
