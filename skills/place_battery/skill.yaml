@@ -21,8 +21,8 @@ augmentation:
       y: [0.3, 0.45]
       z: [0.30, 0.40]
 # Symbolic semantics for the planner: what must hold before, what holds after.
-requires: [holding(_)]
-effects: [not holding(_), hand_empty]
+requires: [holding_battery]
+effects: [not holding_battery, hand_empty]
 planner:
   examples:
     - query: "Move the battery to its dock"

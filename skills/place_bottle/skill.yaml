@@ -21,5 +21,12 @@ augmentation:
       y: [0.3, 0.45]
       z: [0.28, 0.36]
 # Symbolic semantics for the planner: what must hold before, what holds after.
-requires: [holding(_)]
-effects: [not holding(_), hand_empty]
+requires: [holding_bottle]
+effects: [not holding_bottle, hand_empty]
+planner:
+  examples:
+    - query: "Set the bottle on its target"
+      thinking: "pick the bottle by its handle, then place it upright on the target"
+      plan:
+        - {action: pick_bottle}
+        - {action: place_bottle}

@@ -38,3 +38,23 @@ planner:
         - {action: pick_cube, object: red}
         - {action: place_in_drawer}
         - {action: close_drawer}
+    - query: "Put every cube away in the drawer"
+      thinking: "open the drawer once, then for each cube in the scene pick it and place it in the drawer, then close it"
+      plan:
+        - {action: grab_handle}
+        - {action: open_drawer}
+        - for_each: cube
+          do:
+            - {action: pick_cube, object: each}
+            - {action: place_in_drawer}
+        - {action: close_drawer}
+    - query: "Tidy the table"
+      thinking: "tidying means every cube goes into the drawer: open it, loop over the cubes, close it"
+      plan:
+        - {action: grab_handle}
+        - {action: open_drawer}
+        - for_each: cube
+          do:
+            - {action: pick_cube, object: each}
+            - {action: place_in_drawer}
+        - {action: close_drawer}

@@ -21,7 +21,7 @@ augmentation:
       y: [0.3, 0.45]
       z: [0.20, 0.30]
 # Symbolic semantics for the planner: what must hold before, what holds after.
-requires: [holding(_)]
+requires: [holding_cup]
 planner:
   examples:
     - query: "Pour the water into the bowl"

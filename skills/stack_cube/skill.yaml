@@ -27,7 +27,7 @@ augmentation:
       y: [-0.1, 0.1]
       z: [0.14, 0.22]
 # Symbolic semantics for the planner: what must hold before, what holds after.
-requires: [holding(_)]
+requires: [holding(_), not holding(target)]
 effects: [not holding(_), hand_empty]
 planner:
   examples:
@@ -36,3 +36,8 @@ planner:
       plan:
         - {action: pick_cube, object: green}
         - {action: stack_cube, object: yellow}
+    - query: "Place the blue block onto the red block"
+      thinking: "blue goes on top of red: pick blue, then stack it on red"
+      plan:
+        - {action: pick_cube, object: blue}
+        - {action: stack_cube, object: red}

@@ -393,13 +393,13 @@ fn draw_losses(path: &Path, history: &[EpochRecord]) -> Result<(), Box<dyn std::
 }
 
 /// A loaded model checked against the registry.
-struct Ready {
-    loaded: Loaded,
-    model: DiffusionModel,
-    encoder: Encoder,
+pub(crate) struct Ready {
+    pub(crate) loaded: Loaded,
+    pub(crate) model: DiffusionModel,
+    pub(crate) encoder: Encoder,
 }
 
-fn ready(cli: &Cli, args: &ModelArgs) -> anyhow::Result<Ready> {
+pub(crate) fn ready(cli: &Cli, args: &ModelArgs) -> anyhow::Result<Ready> {
     let loaded = load(cli)?;
     if !cli.json {
         print_errors(&loaded);

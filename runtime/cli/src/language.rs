@@ -20,7 +20,7 @@ use crate::load::{load, print_errors};
 /// perception reports a real scene.
 const DEFAULT_OBJECTS: &str = "red,blue,green,black,purple,gray,yellow";
 
-#[derive(clap::Args)]
+#[derive(clap::Args, Clone)]
 pub struct RouterArgs {
     /// Miscoverage level α of the conformal thresholds.
     #[arg(long, default_value_t = 0.1)]
@@ -39,7 +39,7 @@ pub struct RouterArgs {
     calibration_fraction: f64,
     /// Object ids in the scene that a request may name (comma-separated cubes).
     #[arg(long, default_value = DEFAULT_OBJECTS, value_delimiter = ',')]
-    objects: Vec<String>,
+    pub(crate) objects: Vec<String>,
 }
 
 #[derive(clap::Args)]
@@ -65,14 +65,14 @@ pub struct EvalLanguageArgs {
     png: Option<PathBuf>,
 }
 
-struct Language {
-    skills: SkillSet,
-    encoder: Encoder,
-    router: Router,
-    objects: Vec<String>,
+pub(crate) struct Language {
+    pub(crate) skills: SkillSet,
+    pub(crate) encoder: Encoder,
+    pub(crate) router: Router,
+    pub(crate) objects: Vec<String>,
 }
 
-fn prepare(cli: &Cli, args: &RouterArgs) -> anyhow::Result<Language> {
+pub(crate) fn prepare(cli: &Cli, args: &RouterArgs) -> anyhow::Result<Language> {
     let loaded = load(cli)?;
     if !cli.json {
         print_errors(&loaded);
@@ -98,13 +98,13 @@ fn prepare(cli: &Cli, args: &RouterArgs) -> anyhow::Result<Language> {
 }
 
 /// A routed request with its argument.
-struct Classified {
-    routing: Routing,
-    args: BTreeMap<String, Argument>,
+pub(crate) struct Classified {
+    pub(crate) routing: Routing,
+    pub(crate) args: BTreeMap<String, Argument>,
 }
 
 impl Language {
-    fn classify(&self, text: &str) -> anyhow::Result<Classified> {
+    pub(crate) fn classify(&self, text: &str) -> anyhow::Result<Classified> {
         let embedding = self
             .encoder
             .encode(&[text])?

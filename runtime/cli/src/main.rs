@@ -9,6 +9,11 @@
 //! drom train                   train the diffusion model on every skill's dataset
 //! drom generate --skill ID     sample and rank trajectories for a skill
 //! drom eval kinematic          generated vs DMP ground truth at held-out poses
+//! drom run SCRIPT.rhai         check a task script, then run it (dry run)
+//! drom plan "<request>"        LLM plan compiled to scripts/plans/<slug>.rhai
+//! drom ask "<request>"         route, plan if needed, show the script, run it
+//! drom eval planner --data F   plan accuracy per task, refusals, latency
+//! drom eval system --data F    router + planner end to end
 //! ```
 //! Every command takes `--skills DIR` and `--robots DIR` and honours `DROM_HOME`.
 
@@ -19,6 +24,7 @@ mod language;
 mod load;
 mod plot;
 mod skills;
+mod tasks;
 
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -59,6 +65,12 @@ enum Command {
     Train(diffusion::TrainArgs),
     /// Sample candidate trajectories for a skill, rank them, and plot them.
     Generate(diffusion::GenerateArgs),
+    /// Check a rhai task script and run it (a dry run until robot drivers land).
+    Run(tasks::RunArgs),
+    /// Plan a request with the LLM and compile it to a script in scripts/plans/.
+    Plan(tasks::PlanArgs),
+    /// Route a request (one skill, or the planner), show the script and run it.
+    Ask(tasks::AskArgs),
     /// Evaluate a part of the system on a labelled file.
     #[command(subcommand)]
     Eval(Eval),
@@ -70,6 +82,10 @@ enum Eval {
     Language(language::EvalLanguageArgs),
     /// Generated trajectories vs DMP ground truth at held-out object poses, per skill.
     Kinematic(diffusion::EvalKinematicArgs),
+    /// Planner quality: composition accuracy per task, refusals, invalid outputs, latency.
+    Planner(tasks::EvalPlannerArgs),
+    /// The whole route (router, then planner where it defers): accuracy and latency.
+    System(tasks::EvalSystemArgs),
 }
 
 fn main() -> ExitCode {
@@ -90,6 +106,11 @@ fn main() -> ExitCode {
         Command::Eval(Eval::Kinematic(args)) => diffusion::eval_kinematic(&cli, args),
         Command::Train(args) => diffusion::train_command(&cli, args),
         Command::Generate(args) => diffusion::generate(&cli, args),
+        Command::Run(args) => tasks::run(&cli, args),
+        Command::Plan(args) => tasks::plan(&cli, args),
+        Command::Ask(args) => tasks::ask(&cli, args),
+        Command::Eval(Eval::Planner(args)) => tasks::eval_planner(&cli, args),
+        Command::Eval(Eval::System(args)) => tasks::eval_system(&cli, args),
     };
     match result {
         Ok(code) => code,

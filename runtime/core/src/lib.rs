@@ -8,6 +8,7 @@
 //! - [`skill`]: skill folders (`skill.yaml`, `demos/*.csv` with their sidecars,
 //!   `utterances.txt`) parsed into [`skill::Skill`]s; [`skill::load_skills`] returns what
 //!   loaded *and* what failed, so one broken folder never takes the others down.
+//! - [`plan`]: plans (Appendix B JSON plus a `for_each` loop form) and their expansion.
 //! - [`semantics`]: a skill's symbolic `requires` / `effects`, for plan checking.
 //! - [`robot`]: `robots/<id>/robot.yaml`, the robot's declared workspace and home pose.
 //! - [`Error`]: one error type that always says where (file, line, field) and what.
@@ -29,6 +30,7 @@
 mod error;
 pub mod fs;
 pub mod hash;
+pub mod plan;
 mod pose;
 pub mod robot;
 mod scene;

@@ -11,6 +11,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 use serde::de::DeserializeOwned;
 
+use crate::plan::PlanItem;
 use crate::robot::{BoxFile, RobotSet, check_box};
 use crate::semantics::Literal;
 use crate::yaml_lines::{Step, check_range, field_location, line_of};
@@ -139,17 +140,6 @@ pub struct AugmentationSettings {
     pub max_attempts: usize,
 }
 
-/// One step of a planner example.
-#[derive(Debug, Clone, PartialEq, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PlanStep {
-    /// A skill id.
-    pub action: String,
-    /// The object argument, if the skill takes one.
-    #[serde(default)]
-    pub object: Option<String>,
-}
-
 /// A few-shot example for the LLM planner (paper, Appendix B).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -160,7 +150,7 @@ pub struct PlannerExample {
     #[serde(default)]
     pub thinking: Option<String>,
     /// The expected plan.
-    pub plan: Vec<PlanStep>,
+    pub plan: Vec<PlanItem>,
 }
 
 /// A validated `skill.yaml`.

@@ -30,7 +30,7 @@ use llama_cpp_2::context::params::LlamaContextParams;
 use llama_cpp_2::llama_backend::LlamaBackend;
 use llama_cpp_2::llama_batch::LlamaBatch;
 use llama_cpp_2::model::params::LlamaModelParams;
-use llama_cpp_2::model::{LlamaChatMessage, LlamaModel};
+use llama_cpp_2::model::{LlamaChatMessage, LlamaChatTemplate, LlamaModel};
 use llama_cpp_2::sampling::LlamaSampler;
 use llama_cpp_2::token::LlamaToken;
 
@@ -379,9 +379,21 @@ fn generate(
 }
 
 fn format_prompt(model: &LlamaModel, messages: &[(String, String)]) -> Result<String, LlmError> {
-    let template = model
-        .chat_template(None)
-        .map_err(|e| LlmError::Inference(format!("the model has no chat template: {e}")))?;
+    // Some GGUF files carry no template; llama.cpp knows the common ones by name.
+    let template = match model.chat_template(None) {
+        Ok(template) => template,
+        Err(_) => {
+            let architecture = model
+                .meta_val_str("general.architecture")
+                .unwrap_or_default();
+            let name = if architecture.starts_with("gemma") {
+                "gemma"
+            } else {
+                "chatml"
+            };
+            LlamaChatTemplate::new(name).map_err(|e| LlmError::Inference(e.to_string()))?
+        }
+    };
     let chat = messages
         .iter()
         .map(|(role, content)| LlamaChatMessage::new(role.clone(), content.clone()))

@@ -13,7 +13,7 @@ fn model_path() -> PathBuf {
         .unwrap_or_else(|_| {
             PathBuf::from(std::env::var("HOME").unwrap_or_default()).join(".cache/drom")
         });
-    home.join("models/llm/SmolLM2-135M-Instruct.Q4_1.gguf")
+    home.join("models/llm/gemma-3-270m-q4_k_m.gguf")
 }
 
 #[test]

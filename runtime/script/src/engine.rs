@@ -506,7 +506,7 @@ impl<E: Executor> SkillFunction<E> {
         let failure = |reason: String| {
             let mut error = Map::new();
             error.insert("skill".into(), call.skill.clone().into());
-            error.insert("call".into(), call.display().into());
+            error.insert("called".into(), call.display().into());
             error.insert("step".into(), (call.step as i64).into());
             error.insert("line".into(), (call.line as i64).into());
             error.insert("reason".into(), reason.into());
@@ -605,7 +605,7 @@ fn describe(script: &str, error: &EvalAltResult, limits: &Limits) -> ScriptError
                     ErrorKind::SkillFailed,
                     format!(
                         "skill {} failed at step {}: {}",
-                        field("call"),
+                        field("called"),
                         field("step"),
                         field("reason")
                     ),

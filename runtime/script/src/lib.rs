@@ -4,7 +4,7 @@
 //! (`pick_cube("red")`, `grab_handle()`); `scene()` gives the perceived objects
 //! (`scene().objects("cube")`, `scene().find("red")`), `robot()` the tool pose and gripper,
 //! `home()` sends the robot home. A skill call returns `#{skill, ok, detail}`; a failed one
-//! raises an error (`#{skill, call, step, line, reason}`) that `try`/`catch` can handle.
+//! raises an error (`#{skill, called, step, line, reason}`) that `try`/`catch` can handle.
 //!
 //! [`ScriptHost::check`] runs before anything moves: it parses the script, checks every
 //! call against the registry and the scene (unknown skills, argument counts, object ids),

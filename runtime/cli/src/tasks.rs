@@ -1,0 +1,997 @@
+//! `drom run`, `drom plan`, `drom ask`, `drom eval planner` and `drom eval system`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
+
+use anyhow::{Context, anyhow, bail};
+use drom_core::plan::PlanStep;
+use drom_core::{Pose, Scene, SceneFile, Trajectory, Waypoint};
+use drom_dataset::drom_home;
+use drom_diffusion::{RankLimits, rank};
+use drom_language::{
+    Argument, ConformalOptions, Decision as Route, Encoder, Router, conformal_quantile,
+    default_model_dir, router_for,
+};
+use drom_planner::compile::{Body, Header, save, to_script};
+use drom_planner::prompt::Example;
+use drom_planner::{Decision, Embedded, Guide, OpenAiHttp, Planned, Planner, World};
+use drom_script::{DryRun, ScriptHost, SkillSignature, TrajectorySource};
+use serde_json::json;
+
+use crate::Cli;
+use crate::diffusion::{ModelArgs, ready};
+use crate::language::{RouterArgs, prepare};
+use crate::load::{Loaded, load, print_errors};
+
+use drom_planner::DEFAULT_LLM_FILE;
+
+#[derive(clap::Args)]
+pub struct SceneArgs {
+    /// Scene file: objects with poses, and the facts true at the start.
+    #[arg(long, default_value = "scenes/lab.yaml", env = "DROM_SCENE")]
+    scene: PathBuf,
+}
+
+#[derive(clap::Args)]
+pub struct LlmArgs {
+    /// GGUF model of the embedded planner (default: `$DROM_HOME/models/llm/` + the bundled model).
+    #[arg(long, env = "DROM_LLM_MODEL")]
+    llm_model: Option<PathBuf>,
+    /// Plan with an OpenAI-compatible server instead (base URL, e.g. `http://127.0.0.1:8080/v1`).
+    #[arg(long, env = "DROM_LLM_URL")]
+    llm_url: Option<String>,
+    /// The model name the server knows.
+    #[arg(long, env = "DROM_LLM_MODEL_NAME", default_value = "default")]
+    llm_name: String,
+    /// Seconds before an HTTP request is given up (it is retried twice).
+    #[arg(long, default_value_t = 60)]
+    llm_timeout_s: u64,
+    /// Few-shot examples in the prompt: the most similar to the request, by MiniLM.
+    #[arg(long, default_value_t = 6)]
+    examples: usize,
+}
+
+#[derive(clap::Args)]
+pub struct RunArgs {
+    /// The rhai script.
+    script: PathBuf,
+    #[command(flatten)]
+    scene: SceneArgs,
+    /// Record what would run without a robot (the only mode until robot drivers land).
+    #[arg(long)]
+    dry_run: bool,
+    /// Only check the script; run nothing.
+    #[arg(long)]
+    check: bool,
+    #[command(flatten)]
+    model: ModelArgs,
+}
+
+#[derive(clap::Args)]
+pub struct PlanArgs {
+    /// The request, in plain words.
+    request: String,
+    #[command(flatten)]
+    scene: SceneArgs,
+    #[command(flatten)]
+    llm: LlmArgs,
+    /// Where compiled plans go (`<dir>/plans/<slug>.rhai`).
+    #[arg(long, default_value = "scripts")]
+    scripts: PathBuf,
+    /// Print the script without saving it.
+    #[arg(long)]
+    no_save: bool,
+}
+
+#[derive(clap::Args)]
+pub struct AskArgs {
+    /// The request, in plain words.
+    request: String,
+    #[command(flatten)]
+    scene: SceneArgs,
+    #[command(flatten)]
+    llm: LlmArgs,
+    #[command(flatten)]
+    router: RouterArgs,
+    #[arg(long, default_value = "scripts")]
+    scripts: PathBuf,
+    #[command(flatten)]
+    model: ModelArgs,
+}
+
+#[derive(clap::Args)]
+pub struct EvalPlannerArgs {
+    /// JSONL: {"text", "scene": {"cubes": [...]}, "plans": [[{"action","object"}...]], "task"?} | {"text", "ood": true}.
+    #[arg(long)]
+    data: PathBuf,
+    /// The scene each line's cubes are taken from (other objects stay).
+    #[arg(long, default_value = "scenes/lab.yaml")]
+    scene: PathBuf,
+    #[command(flatten)]
+    llm: LlmArgs,
+    /// Only the first N lines.
+    #[arg(long)]
+    limit: Option<usize>,
+}
+
+#[derive(clap::Args)]
+pub struct EvalSystemArgs {
+    /// JSONL with single-skill, multi-step and out-of-scope lines (as `drom eval language`).
+    #[arg(long)]
+    data: PathBuf,
+    /// The scene requests are planned in.
+    #[arg(long, default_value = "scenes/lab.yaml")]
+    scene: PathBuf,
+    #[command(flatten)]
+    llm: LlmArgs,
+    #[command(flatten)]
+    router: RouterArgs,
+    /// Also send every line to the planner alone, for the latency comparison.
+    #[arg(long)]
+    planner_only: bool,
+    /// Only the first N lines.
+    #[arg(long)]
+    limit: Option<usize>,
+}
+
+fn load_scene(path: &Path) -> anyhow::Result<SceneFile> {
+    SceneFile::load(path).map_err(|e| anyhow!("{e}"))
+}
+
+fn signatures(loaded: &Loaded) -> Vec<SkillSignature> {
+    loaded
+        .skills
+        .skills
+        .iter()
+        .map(|s| SkillSignature::of(&s.spec))
+        .collect()
+}
+
+fn home_pose(loaded: &Loaded) -> Pose {
+    loaded
+        .robots
+        .get("panda")
+        .map_or_else(Pose::identity, |r| r.home)
+}
+
+fn script_host(loaded: &Loaded) -> ScriptHost {
+    ScriptHost::new(signatures(loaded), home_pose(loaded))
+}
+
+fn world(loaded: &Loaded, scene: &SceneFile) -> World {
+    let specs: Vec<_> = loaded
+        .skills
+        .skills
+        .iter()
+        .map(|s| s.spec.clone())
+        .collect();
+    World::new(&specs, scene)
+}
+
+fn planner(args: &LlmArgs) -> anyhow::Result<Planner> {
+    let backend: Box<dyn drom_planner::Backend> = match &args.llm_url {
+        Some(url) => Box::new(OpenAiHttp {
+            base_url: url.clone(),
+            model: args.llm_name.clone(),
+            api_key: std::env::var("DROM_LLM_API_KEY")
+                .or_else(|_| std::env::var("OPENAI_API_KEY"))
+                .ok(),
+            timeout: Duration::from_secs(args.llm_timeout_s),
+            retries: 2,
+        }),
+        None => {
+            let path = args.llm_model.clone().unwrap_or_else(|| {
+                drom_home()
+                    .join("models")
+                    .join("llm")
+                    .join(DEFAULT_LLM_FILE)
+            });
+            Box::new(Embedded::load(&path)?)
+        }
+    };
+    let mut planner = Planner::new(backend);
+    planner.max_examples = args.examples;
+    Ok(planner)
+}
+
+/// MiniLM on the planner's side: few-shot examples ordered by similarity to the request,
+/// and a scope check. A request is out of scope when its best conformal score over every
+/// skill (1 − max cosine to the skill's utterances) and over the planner examples'
+/// queries is above the `1 − alpha` conformal quantile of the skills' own calibration
+/// scores: at least that share of in-scope utterances would pass.
+pub(crate) struct LanguageGuide {
+    encoder: Encoder,
+    router: Router,
+    scope_threshold: f64,
+    cache: Mutex<BTreeMap<String, Vec<f32>>>,
+}
+
+/// Miscoverage of the scope check: the share of in-scope phrasings it may refuse.
+const SCOPE_ALPHA: f64 = 0.02;
+
+impl LanguageGuide {
+    fn new(encoder: Encoder, router: Router) -> LanguageGuide {
+        let pooled: Vec<f64> = router
+            .skills
+            .iter()
+            .flat_map(|s| s.calibration_scores.iter().copied())
+            .collect();
+        LanguageGuide {
+            scope_threshold: conformal_quantile(&pooled, SCOPE_ALPHA),
+            encoder,
+            router,
+            cache: Mutex::new(BTreeMap::new()),
+        }
+    }
+
+    fn load(loaded: &Loaded) -> anyhow::Result<LanguageGuide> {
+        let device = burn::prelude::Device::flex();
+        let home = drom_home();
+        let encoder = Encoder::load(&default_model_dir(&home), &device)?;
+        let router = router_for(
+            &loaded.skills.skills,
+            &encoder,
+            &home,
+            &ConformalOptions::default(),
+        )?;
+        Ok(LanguageGuide::new(encoder, router))
+    }
+
+    /// Embeddings of the request and of every example query (cached).
+    fn embed(&self, request: &str, examples: &[Example]) -> Option<(Vec<f32>, Vec<Vec<f32>>)> {
+        let mut cache = self.cache.lock().ok()?;
+        let missing: Vec<&str> = examples
+            .iter()
+            .map(|e| e.query.as_str())
+            .filter(|q| !cache.contains_key(*q))
+            .collect();
+        if !missing.is_empty() {
+            let embeddings = self.encoder.encode(&missing).ok()?;
+            for (query, embedding) in missing.iter().zip(embeddings) {
+                cache.insert((*query).to_string(), embedding);
+            }
+        }
+        let request = self.encoder.encode(&[request]).ok()?.pop()?;
+        let examples = examples
+            .iter()
+            .map(|e| cache.get(&e.query).cloned().unwrap_or_default())
+            .collect();
+        Some((request, examples))
+    }
+}
+
+fn cosine(a: &[f32], b: &[f32]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| f64::from(x * y)).sum()
+}
+
+impl Guide for LanguageGuide {
+    fn rank(&self, request: &str, examples: &[Example]) -> Vec<usize> {
+        let Some((request, embedded)) = self.embed(request, examples) else {
+            return (0..examples.len()).collect();
+        };
+        let mut scored: Vec<(f64, usize)> = embedded
+            .iter()
+            .enumerate()
+            .map(|(index, e)| (cosine(e, &request), index))
+            .collect();
+        scored.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+        scored.into_iter().map(|(_, index)| index).collect()
+    }
+
+    fn out_of_scope(&self, request: &str, examples: &[Example]) -> Option<String> {
+        let (embedding, embedded) = self.embed(request, examples)?;
+        let routing = self.router.route(&embedding);
+        let skill_best = routing
+            .candidates
+            .iter()
+            .min_by(|a, b| a.score.total_cmp(&b.score))
+            .map(|c| (c.score, c.skill.clone()))?;
+        // Refusal examples say what is out of scope; only plan examples count here.
+        let example_best = embedded
+            .iter()
+            .zip(examples)
+            .filter(|(_, e)| !e.answer.contains("\"refusal\""))
+            .map(|(e, example)| (1.0 - cosine(e, &embedding), example.query.clone()))
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let (best, nearest) = match example_best {
+            Some(example) if example.0 < skill_best.0 => {
+                (example.0, format!("example \"{}\"", example.1))
+            }
+            _ => (skill_best.0, format!("skill `{}`", skill_best.1)),
+        };
+        (best > self.scope_threshold).then(|| {
+            format!(
+                "out of scope: the nearest thing I know ({nearest}) scores {best:.3}, above the scope threshold {:.3}",
+                self.scope_threshold
+            )
+        })
+    }
+}
+
+fn now_utc() -> String {
+    chrono::Utc::now()
+        .format("%Y-%m-%d %H:%M:%S UTC")
+        .to_string()
+}
+
+/// The script for a planner result, or `None` for a refusal.
+fn script_of(planned: &Planned, request: &str) -> Option<String> {
+    let Decision::Plan(plan) = &planned.decision else {
+        return None;
+    };
+    let header = Header {
+        request: request.to_string(),
+        planner: planned.backend.clone(),
+        thinking: Some(plan.thinking.clone()),
+        planned_at: now_utc(),
+    };
+    let added = plan.steps.iter().any(|s| s.added.is_some());
+    let body = if added {
+        Body::Steps(&plan.steps)
+    } else {
+        Body::Items(&plan.items)
+    };
+    Some(to_script(&header, &body))
+}
+
+fn print_refusal(planned: &Planned) {
+    if let Decision::Refusal { reason, by_model } = &planned.decision {
+        println!(
+            "refused ({}): {reason}",
+            if *by_model {
+                "by the model"
+            } else {
+                "by the planner's checks"
+            }
+        );
+    }
+}
+
+pub fn plan(cli: &Cli, args: &PlanArgs) -> anyhow::Result<ExitCode> {
+    let loaded = load(cli)?;
+    if !cli.json {
+        print_errors(&loaded);
+    }
+    let scene = load_scene(&args.scene.scene)?;
+    let world = world(&loaded, &scene);
+    let planner = planner(&args.llm)?;
+    let guide = LanguageGuide::load(&loaded)?;
+    let planned = planner.plan(&args.request, &world, Some(&guide))?;
+    let script = script_of(&planned, &args.request);
+    let saved = match (&script, args.no_save) {
+        (Some(script), false) => Some(save(&args.scripts, &args.request, script)?),
+        _ => None,
+    };
+    if cli.json {
+        println!(
+            "{}",
+            json!({
+                "request": args.request, "planner": planned.backend,
+                "latency_ms": planned.latency.as_secs_f64() * 1e3,
+                "decision": decision_json(&planned), "outputs": planned.outputs,
+                "script": script, "saved": saved,
+            })
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    match &script {
+        Some(script) => print!("{script}"),
+        None => print_refusal(&planned),
+    }
+    println!(
+        "({:.0} ms, {} model call{})",
+        planned.latency.as_secs_f64() * 1e3,
+        planned.outputs.len(),
+        if planned.outputs.len() == 1 { "" } else { "s" }
+    );
+    if let Some(path) = saved {
+        println!(
+            "saved {}; rerun it with `drom run {}`",
+            path.display(),
+            path.display()
+        );
+    }
+    Ok(if script.is_some() {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::FAILURE
+    })
+}
+
+fn decision_json(planned: &Planned) -> serde_json::Value {
+    match &planned.decision {
+        Decision::Plan(plan) => json!({
+            "plan": plan.steps.iter().map(|s| json!({"action": s.step.action, "object": s.step.object, "added": s.added})).collect::<Vec<_>>(),
+            "thinking": plan.thinking,
+        }),
+        Decision::Refusal { reason, by_model } => json!({"refusal": reason, "by_model": by_model}),
+    }
+}
+
+/// Generates each call's trajectory with the diffusion model, when one is trained.
+fn trajectory_source(cli: &Cli, model: &ModelArgs) -> Option<TrajectorySource> {
+    let ready = match ready(cli, model) {
+        Ok(ready) => ready,
+        Err(error) => {
+            eprintln!("note: no trajectories in this dry run ({error:#})");
+            return None;
+        }
+    };
+    let robots = ready.loaded.robots;
+    let skills = ready.loaded.skills.skills;
+    let model = ready.model;
+    let encoder = ready.encoder;
+    Some(Box::new(move |call, scene: &Scene, pose: &Pose| {
+        let skill = skills
+            .iter()
+            .find(|s| s.spec.id.0 == call.skill)
+            .ok_or_else(|| format!("no skill `{}`", call.skill))?;
+        let robot = robots
+            .get(&skill.spec.robot)
+            .ok_or_else(|| format!("robot `{}` is not loaded", skill.spec.robot))?;
+        let mut objects = Vec::new();
+        let mut params = call.args.iter();
+        for slot in &skill.spec.objects {
+            let object = match slot.role {
+                drom_core::skill::SlotRole::Parameter => params
+                    .next()
+                    .and_then(|id| scene.find(id))
+                    .ok_or_else(|| format!("no `{}` argument", slot.name))?,
+                drom_core::skill::SlotRole::Fixture => scene
+                    .of_kind(&slot.kind)
+                    .next()
+                    .ok_or_else(|| format!("no {} in the scene", slot.kind))?,
+            };
+            objects.push(object.pose);
+        }
+        let meta = model.skill(&call.skill).map_err(|e| e.to_string())?;
+        let gripper = meta.gripper_pattern.first().map_or(-1.0, |&g| f64::from(g));
+        let start = Waypoint::from_pose(pose, gripper);
+        let embedding = encoder
+            .encode(&[skill.spec.description.as_str()])
+            .map_err(|e| e.to_string())?
+            .pop()
+            .ok_or("no embedding")?;
+        let started = Instant::now();
+        let candidates = model
+            .sample(
+                &call.skill,
+                &embedding,
+                &objects,
+                &start,
+                10,
+                call.step as u64,
+            )
+            .map_err(|e| e.to_string())?;
+        let ranked = rank(candidates, &RankLimits::for_skill(meta, robot.workspace));
+        let best = ranked
+            .best
+            .ok_or_else(|| format!("all {} candidates were rejected", ranked.candidates.len()))?;
+        let trajectory = Trajectory::new(ranked.candidates[best].waypoints.clone())
+            .map_err(|e| format!("{e:?}"))?;
+        Ok((
+            trajectory,
+            format!(
+                "{} waypoints, best of {} candidates ({} accepted), {:.0} ms",
+                ranked.candidates[best].waypoints.len(),
+                ranked.candidates.len(),
+                ranked.accepted(),
+                started.elapsed().as_secs_f64() * 1e3
+            ),
+        ))
+    }))
+}
+
+fn check_and_run(
+    cli: &Cli,
+    loaded: &Loaded,
+    name: &str,
+    source: &str,
+    scene: &SceneFile,
+    model: &ModelArgs,
+    check_only: bool,
+) -> anyhow::Result<ExitCode> {
+    let host = script_host(loaded);
+    let script = match host.check(name, source, &scene.scene) {
+        Ok(script) => script,
+        Err(failed) => {
+            eprintln!("{failed}");
+            return Ok(ExitCode::FAILURE);
+        }
+    };
+    if check_only {
+        println!(
+            "{name}: ok, {} skill call{} in a rehearsal",
+            script.rehearsed.len(),
+            if script.rehearsed.len() == 1 { "" } else { "s" }
+        );
+        return Ok(ExitCode::SUCCESS);
+    }
+    if !cli.json {
+        eprintln!("no robot driver yet: running as a dry run (nothing moves)");
+    }
+    let mut dry_run = DryRun::new(scene.scene.clone(), home_pose(loaded));
+    if let Some(source) = trajectory_source(cli, model) {
+        dry_run = dry_run.with_trajectories(source);
+    }
+    let (_, result) = host.run(&script, dry_run);
+    match result {
+        Ok(report) => {
+            if cli.json {
+                println!(
+                    "{}",
+                    json!({
+                        "script": name, "ok": true,
+                        "calls": report.calls.iter().map(|(c, o)| json!({"step": c.step, "line": c.line, "call": c.display(), "success": o.success, "detail": o.detail})).collect::<Vec<_>>(),
+                        "output": report.output,
+                    })
+                );
+            } else {
+                for line in &report.output {
+                    println!("| {line}");
+                }
+                for (call, outcome) in &report.calls {
+                    println!(
+                        "step {} (line {}): {}  {}",
+                        call.step,
+                        call.line,
+                        call.display(),
+                        outcome.detail
+                    );
+                }
+                println!("{name}: {} skill calls, all succeeded", report.calls.len());
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Err(error) => {
+            if cli.json {
+                println!(
+                    "{}",
+                    json!({"script": name, "ok": false, "error": error.to_string(), "line": error.line})
+                );
+            } else {
+                eprintln!("error: {error}");
+            }
+            Ok(ExitCode::FAILURE)
+        }
+    }
+}
+
+pub fn run(cli: &Cli, args: &RunArgs) -> anyhow::Result<ExitCode> {
+    let loaded = load(cli)?;
+    if !cli.json {
+        print_errors(&loaded);
+    }
+    let scene = load_scene(&args.scene.scene)?;
+    let source = std::fs::read_to_string(&args.script)
+        .with_context(|| format!("cannot read {}", args.script.display()))?;
+    let name = args.script.display().to_string();
+    check_and_run(
+        cli,
+        &loaded,
+        &name,
+        &source,
+        &scene,
+        &args.model,
+        args.check,
+    )
+}
+
+pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
+    let scene = load_scene(&args.scene.scene)?;
+    let mut router_args = args.router.clone();
+    router_args.objects = scene.scene.objects.iter().map(|o| o.id.0.clone()).collect();
+    let language = prepare(cli, &router_args)?;
+    let loaded = load(cli)?;
+    let classified = language.classify(&args.request)?;
+    let script = match &classified.routing.decision {
+        Route::Skill { skill } => {
+            let mut call_args = Vec::new();
+            for (name, argument) in &classified.args {
+                match argument {
+                    Argument::Found(id) => call_args.push(id.clone()),
+                    Argument::Missing => bail!(
+                        "`{skill}` needs its {name}, and the request names none of: {}",
+                        router_args.objects.join(", ")
+                    ),
+                    Argument::Ambiguous(ids) => bail!(
+                        "`{skill}`'s {name} is ambiguous: the request names {}",
+                        ids.join(" and ")
+                    ),
+                }
+            }
+            println!("route: skill `{skill}` (prediction set {{{skill}}})");
+            let step = PlanStep {
+                action: skill.clone(),
+                object: call_args.first().cloned(),
+            };
+            let header = Header {
+                request: args.request.clone(),
+                planner: "router (all-MiniLM-L6-v2 + clustered conformal prediction)".to_string(),
+                thinking: None,
+                planned_at: now_utc(),
+            };
+            let items = [drom_core::plan::PlanItem::Step(step)];
+            to_script(&header, &Body::Items(&items))
+        }
+        Route::Planner { .. } => {
+            println!(
+                "route: planner (prediction set {{{}}})",
+                classified.routing.set.join(", ")
+            );
+            let world = world(&loaded, &scene);
+            let planner = planner(&args.llm)?;
+            let guide = LanguageGuide::new(language.encoder, language.router);
+            let planned = planner.plan(&args.request, &world, Some(&guide))?;
+            match script_of(&planned, &args.request) {
+                Some(script) => script,
+                None => {
+                    print_refusal(&planned);
+                    return Ok(ExitCode::FAILURE);
+                }
+            }
+        }
+    };
+    let path = save(&args.scripts, &args.request, &script)?;
+    print!("{script}");
+    println!("saved {}", path.display());
+    check_and_run(
+        cli,
+        &loaded,
+        &path.display().to_string(),
+        &script,
+        &scene,
+        &args.model,
+        false,
+    )
+}
+
+/// A labelled planner line.
+struct PlannerCase {
+    text: String,
+    scene: SceneFile,
+    gold: Option<Vec<Vec<PlanStep>>>,
+    task: String,
+}
+
+fn task_kind(plans: &[Vec<PlanStep>]) -> String {
+    let Some(plan) = plans.first() else {
+        return "other".to_string();
+    };
+    let has = |a: &str| plan.iter().filter(|s| s.action == a).count();
+    if has("place_in_drawer") > 1
+        || (has("place_in_drawer") == 1
+            && plans
+                .iter()
+                .any(|p| p.iter().filter(|s| s.action == "place_in_drawer").count() != 1))
+    {
+        "clean_up".to_string()
+    } else if has("place_in_drawer") == 1 {
+        "hide".to_string()
+    } else if has("stack_cube") > 0 {
+        "stack".to_string()
+    } else if has("pour_liquid") > 0 {
+        "pour".to_string()
+    } else if has("place_battery") + has("place_bottle") > 0 {
+        "pick_place".to_string()
+    } else {
+        "other".to_string()
+    }
+}
+
+fn parse_plans(value: &serde_json::Value) -> anyhow::Result<Vec<Vec<PlanStep>>> {
+    Ok(serde_json::from_value(value.clone())?)
+}
+
+fn read_planner_cases(path: &Path, base: &SceneFile) -> anyhow::Result<Vec<PlannerCase>> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut cases = Vec::new();
+    for (index, line) in text.lines().enumerate() {
+        let number = index + 1;
+        if line.trim().is_empty() {
+            continue;
+        }
+        let value: serde_json::Value = serde_json::from_str(line)
+            .with_context(|| format!("{}:{number}: not JSON", path.display()))?;
+        let text = value["text"]
+            .as_str()
+            .ok_or_else(|| anyhow!("{}:{number}: `text`: expected a string", path.display()))?
+            .to_string();
+        let mut scene = base.clone();
+        if let Some(cubes) = value["scene"]["cubes"].as_array() {
+            let wanted: Vec<&str> = cubes.iter().filter_map(|c| c.as_str()).collect();
+            for id in &wanted {
+                if base.scene.find(id).is_none_or(|o| o.kind != "cube") {
+                    bail!(
+                        "{}:{number}: cube `{id}` is not in {}",
+                        path.display(),
+                        "the base scene"
+                    );
+                }
+            }
+            scene
+                .scene
+                .objects
+                .retain(|o| o.kind != "cube" || wanted.contains(&o.id.0.as_str()));
+        }
+        let (gold, task) = if value["ood"].as_bool() == Some(true) {
+            (None, "ood".to_string())
+        } else {
+            let plans = parse_plans(&value["plans"])
+                .with_context(|| format!("{}:{number}: `plans`", path.display()))?;
+            let task = value["task"]
+                .as_str()
+                .map_or_else(|| task_kind(&plans), str::to_string);
+            (Some(plans), task)
+        };
+        cases.push(PlannerCase {
+            text,
+            scene,
+            gold,
+            task,
+        });
+    }
+    Ok(cases)
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return f64::NAN;
+    }
+    let index = ((sorted.len() - 1) as f64 * q).round() as usize;
+    sorted[index]
+}
+
+#[derive(Default)]
+struct Tally {
+    n: usize,
+    correct: usize,
+}
+
+pub fn eval_planner(cli: &Cli, args: &EvalPlannerArgs) -> anyhow::Result<ExitCode> {
+    let loaded = load(cli)?;
+    if !cli.json {
+        print_errors(&loaded);
+    }
+    let base = load_scene(&args.scene)?;
+    let mut cases = read_planner_cases(&args.data, &base)?;
+    if let Some(limit) = args.limit {
+        cases.truncate(limit);
+    }
+    let planner = planner(&args.llm)?;
+    let guide = LanguageGuide::load(&loaded)?;
+    let mut tallies: BTreeMap<String, Tally> = BTreeMap::new();
+    let mut latencies = Vec::new();
+    let mut outputs = 0usize;
+    let mut invalid_outputs = 0usize;
+    let mut retries = 0usize;
+    let bar = indicatif::ProgressBar::new(cases.len() as u64);
+    for case in &cases {
+        let world = world(&loaded, &case.scene);
+        let planned = planner.plan(&case.text, &world, Some(&guide))?;
+        latencies.push(planned.latency.as_secs_f64() * 1e3);
+        outputs += planned.outputs.len();
+        retries += planned.outputs.len() - 1;
+        invalid_outputs += planned
+            .outputs
+            .iter()
+            .filter(|o| !output_is_valid(o, &world))
+            .count();
+        let produced: Option<Vec<PlanStep>> = match &planned.decision {
+            Decision::Plan(plan) => Some(plan.plain_steps()),
+            Decision::Refusal { .. } => None,
+        };
+        let correct = match (&case.gold, &produced) {
+            (None, None) => true,
+            (Some(gold), Some(plan)) => gold.iter().any(|g| g == plan),
+            _ => false,
+        };
+        let tally = tallies.entry(case.task.clone()).or_default();
+        tally.n += 1;
+        tally.correct += usize::from(correct);
+        if cli.json {
+            println!(
+                "{}",
+                json!({"text": case.text, "task": case.task, "correct": correct, "decision": decision_json(&planned), "outputs": planned.outputs, "latency_ms": planned.latency.as_secs_f64() * 1e3})
+            );
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    latencies.sort_by(f64::total_cmp);
+    let total: Tally = tallies.values().fold(Tally::default(), |a, t| Tally {
+        n: a.n + t.n,
+        correct: a.correct + t.correct,
+    });
+    let summary = json!({
+        "planner": planner.describe(),
+        "lines": cases.len(),
+        "per_task": tallies.iter().map(|(k, t)| (k.clone(), json!({"n": t.n, "accuracy": t.correct as f64 / t.n.max(1) as f64}))).collect::<serde_json::Map<_, _>>(),
+        "overall_accuracy": total.correct as f64 / total.n.max(1) as f64,
+        "model_outputs": outputs,
+        "invalid_output_rate": invalid_outputs as f64 / outputs.max(1) as f64,
+        "retries": retries,
+        "latency_ms": {"median": percentile(&latencies, 0.5), "p90": percentile(&latencies, 0.9)},
+    });
+    if cli.json {
+        println!("{summary}");
+    } else {
+        println!("planner: {}", planner.describe());
+        println!("{:<12} {:>5} {:>9}", "task", "n", "accuracy");
+        for (task, tally) in &tallies {
+            let label = if task == "ood" {
+                "ood (refusal)"
+            } else {
+                task.as_str()
+            };
+            println!(
+                "{label:<12} {:>5} {:>8.1}%",
+                tally.n,
+                100.0 * tally.correct as f64 / tally.n.max(1) as f64
+            );
+        }
+        println!(
+            "{:<12} {:>5} {:>8.1}%",
+            "overall",
+            total.n,
+            100.0 * total.correct as f64 / total.n.max(1) as f64
+        );
+        println!(
+            "invalid outputs: {invalid_outputs} of {outputs} ({:.1}%); plans re-asked after a failed check: {retries}",
+            100.0 * invalid_outputs as f64 / outputs.max(1) as f64
+        );
+        println!(
+            "latency per request: median {:.0} ms, p90 {:.0} ms",
+            percentile(&latencies, 0.5),
+            percentile(&latencies, 0.9)
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Whether a raw model output is a well-formed plan or refusal for this world.
+fn output_is_valid(output: &str, world: &World) -> bool {
+    let Ok(value) = serde_json::from_str::<serde_json::Value>(output) else {
+        return false;
+    };
+    if value.get("refusal").is_some_and(|r| r.is_string()) && value.get("plan").is_none() {
+        return true;
+    }
+    match serde_json::from_value::<Vec<drom_core::plan::PlanItem>>(value["plan"].clone()) {
+        Ok(items) => world.validate(&items).is_ok(),
+        Err(_) => false,
+    }
+}
+
+pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode> {
+    let scene = load_scene(&args.scene)?;
+    let mut router_args = args.router.clone();
+    router_args.objects = scene
+        .scene
+        .objects
+        .iter()
+        .filter(|o| o.kind == "cube")
+        .map(|o| o.id.0.clone())
+        .collect();
+    let language = prepare(cli, &router_args)?;
+    let loaded = load(cli)?;
+    let world = world(&loaded, &scene);
+    let planner = planner(&args.llm)?;
+    let guide = LanguageGuide::load(&loaded)?;
+    let text = std::fs::read_to_string(&args.data)
+        .with_context(|| format!("cannot read {}", args.data.display()))?;
+    let mut lines: Vec<serde_json::Value> = Vec::new();
+    for (index, line) in text.lines().enumerate() {
+        if line.trim().is_empty() {
+            continue;
+        }
+        lines.push(
+            serde_json::from_str(line)
+                .with_context(|| format!("{}:{}: not JSON", args.data.display(), index + 1))?,
+        );
+    }
+    if let Some(limit) = args.limit {
+        lines.truncate(limit);
+    }
+    let mut tallies: BTreeMap<&str, Tally> = BTreeMap::new();
+    let mut routed_ms = Vec::new();
+    let mut planner_only_ms = Vec::new();
+    let bar = indicatif::ProgressBar::new(lines.len() as u64);
+    for value in &lines {
+        let request = value["text"].as_str().unwrap_or_default();
+        let (kind, gold): (&str, Option<Vec<Vec<PlanStep>>>) =
+            if let Some(skill) = value["skill"].as_str() {
+                let object = value["args"]
+                    .as_object()
+                    .and_then(|m| m.values().next())
+                    .and_then(|v| v.as_str())
+                    .map(str::to_string);
+                (
+                    "single",
+                    Some(vec![vec![PlanStep {
+                        action: skill.to_string(),
+                        object,
+                    }]]),
+                )
+            } else if value["ood"].as_bool() == Some(true) {
+                ("ood", None)
+            } else {
+                ("task", Some(parse_plans(&value["plans"])?))
+            };
+        let started = Instant::now();
+        let classified = language.classify(request)?;
+        let produced: Option<Vec<PlanStep>> = match &classified.routing.decision {
+            Route::Skill { skill } => {
+                let object = classified.args.values().find_map(|a| match a {
+                    Argument::Found(id) => Some(id.clone()),
+                    _ => None,
+                });
+                Some(vec![PlanStep {
+                    action: skill.clone(),
+                    object,
+                }])
+            }
+            Route::Planner { .. } => match planner.plan(request, &world, Some(&guide))?.decision {
+                Decision::Plan(plan) => Some(plan.plain_steps()),
+                Decision::Refusal { .. } => None,
+            },
+        };
+        routed_ms.push(started.elapsed().as_secs_f64() * 1e3);
+        if args.planner_only {
+            planner_only_ms.push(
+                planner
+                    .plan(request, &world, Some(&guide))?
+                    .latency
+                    .as_secs_f64()
+                    * 1e3,
+            );
+        }
+        let correct = match (&gold, &produced) {
+            (None, None) => true,
+            (Some(gold), Some(plan)) => gold.iter().any(|g| g == plan),
+            _ => false,
+        };
+        let tally = tallies.entry(kind).or_default();
+        tally.n += 1;
+        tally.correct += usize::from(correct);
+        if cli.json {
+            println!(
+                "{}",
+                json!({"text": request, "kind": kind, "correct": correct, "plan": produced, "route": classified.routing.decision})
+            );
+        }
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let total = tallies.values().fold(Tally::default(), |a, t| Tally {
+        n: a.n + t.n,
+        correct: a.correct + t.correct,
+    });
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    println!("planner: {}", planner.describe());
+    for (kind, tally) in &tallies {
+        println!(
+            "{kind:<8} {:>5} {:>8.1}%",
+            tally.n,
+            100.0 * tally.correct as f64 / tally.n.max(1) as f64
+        );
+    }
+    println!(
+        "{:<8} {:>5} {:>8.1}%",
+        "overall",
+        total.n,
+        100.0 * total.correct as f64 / total.n.max(1) as f64
+    );
+    println!("average latency with routing: {:.0} ms", mean(&routed_ms));
+    if args.planner_only {
+        println!(
+            "average latency, planner only: {:.0} ms",
+            mean(&planner_only_ms)
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}

@@ -1,0 +1,285 @@
+//! The output constraint, derived from the live registry and scene: a GBNF grammar for
+//! llama.cpp and the equivalent JSON schema for OpenAI-compatible servers. Only available
+//! actions, with the objects of the scene their parameter takes, can be produced.
+
+use serde_json::{Value, json};
+
+use std::collections::BTreeSet;
+
+use drom_core::plan::{EACH, PlanStep};
+
+use crate::semantics::{Fact, apply, first_unmet, initial_state};
+use crate::world::{SkillInfo, World};
+
+/// Longest `thinking` / `refusal` text, characters.
+pub const MAX_TEXT_CHARS: usize = 120;
+/// Most plan entries.
+pub const MAX_ITEMS: usize = 12;
+
+/// Both forms of one constraint.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Constraint {
+    /// GBNF, root rule `root`.
+    pub gbnf: String,
+    /// JSON schema of the same language (modulo whitespace).
+    pub json_schema: Value,
+}
+
+/// The constraint for plans in `world`. With `objects`, parameters take only those ids
+/// (the objects a request names); `None` allows every object of the right type.
+pub fn constraint(world: &World, objects: Option<&[String]>) -> Constraint {
+    Constraint {
+        gbnf: gbnf(world, objects),
+        json_schema: json_schema(world),
+    }
+}
+
+fn literal(text: &str) -> String {
+    serde_json::to_string(text).map_or_else(
+        |_| "\"\"".to_string(),
+        |quoted| {
+            // A GBNF literal is a double-quoted string with backslash escapes: quote the JSON.
+            let escaped = quoted.replace('\\', "\\\\").replace('"', "\\\"");
+            format!("\"{escaped}\"")
+        },
+    )
+}
+
+fn objects_of(world: &World, kind: &str) -> Vec<String> {
+    world.scene.of_kind(kind).map(|o| o.id.0.clone()).collect()
+}
+
+fn step_rule(skill: &SkillInfo, object_rule: Option<&str>) -> String {
+    let mut rule = format!(
+        "\"{{\" ws {} ws \":\" ws {}",
+        literal("action"),
+        literal(skill.id())
+    );
+    if let Some(object_rule) = object_rule {
+        rule.push_str(&format!(
+            " ws \",\" ws {} ws \":\" ws {object_rule}",
+            literal("object")
+        ));
+    }
+    rule.push_str(" ws \"}\"");
+    rule
+}
+
+/// GBNF whose plans are runs of the skills' symbolic model: from the scene's facts, a
+/// step may follow only where its `requires` hold, and loops only where their body
+/// returns to the state it started in. Objects are those of `objects` (all the scene's
+/// when `None`).
+fn gbnf(world: &World, objects: Option<&[String]>) -> String {
+    let available = world.available();
+    let text = format!("\"\\\"\" [^\"\\\\\\x00-\\x1f]{{0,{MAX_TEXT_CHARS}}} \"\\\"\"");
+    let head = format!(
+        "\"{{\" ws {} ws \":\" ws text ws \",\" ws",
+        literal("thinking")
+    );
+    let mut rules = vec![
+        format!("refusal ::= {} ws \":\" ws text", literal("refusal")),
+        format!("text ::= {text}"),
+        "ws ::= [ \\t\\n]{0,8}".to_string(),
+    ];
+    let machine = StateMachine::build(world, &available, objects);
+    if machine.transitions.first().is_none_or(|t| t.is_empty()) {
+        rules.insert(0, format!("root ::= {head} refusal ws \"}}\""));
+        return rules.join("\n") + "\n";
+    }
+    rules.insert(0, format!("root ::= {head} (plan | refusal) ws \"}}\""));
+    rules.push(format!(
+        "plan ::= {} ws \":\" ws \"[\" ws p0-0 ws \"]\"",
+        literal("plan")
+    ));
+    // Rules only for (state, depth) pairs reachable from the start.
+    let mut pending = vec![(0usize, 0usize)];
+    let mut done = std::collections::BTreeSet::new();
+    while let Some((state, depth)) = pending.pop() {
+        if !done.insert((state, depth)) {
+            continue;
+        }
+        let mut alternatives = Vec::new();
+        for (text, next) in &machine.transitions[state] {
+            if depth + 1 < MAX_ITEMS && !machine.transitions[*next].is_empty() {
+                alternatives.push(format!("{text} (ws \",\" ws p{next}-{})?", depth + 1));
+                pending.push((*next, depth + 1));
+            } else {
+                alternatives.push(text.clone());
+            }
+        }
+        rules.push(format!("p{state}-{depth} ::= {}", alternatives.join(" | ")));
+    }
+    rules.join("\n") + "\n"
+}
+
+/// The symbolic model unrolled over reachable states: per state, the step (or loop)
+/// texts allowed there and the state each leads to.
+struct StateMachine {
+    transitions: Vec<Vec<(String, usize)>>,
+}
+
+const MAX_STATES: usize = 256;
+const MAX_LOOP_BODY: usize = 3;
+
+impl StateMachine {
+    fn build(world: &World, available: &[&SkillInfo], objects: Option<&[String]>) -> StateMachine {
+        let mut states: Vec<BTreeSet<Fact>> = vec![initial_state(world)];
+        let mut transitions: Vec<Vec<(String, usize)>> = Vec::new();
+        let moves = |state: &BTreeSet<Fact>,
+                     each: Option<&str>|
+         -> Vec<(PlanStep, String, BTreeSet<Fact>)> {
+            let mut out = Vec::new();
+            for skill in available {
+                let choices: Vec<Option<String>> = match (skill.signature.params.first(), each) {
+                    (None, _) => vec![None],
+                    (Some(_), Some(kind)) if skill.signature.params[0].1 == kind => {
+                        vec![Some(EACH.to_string())]
+                    }
+                    (Some(_), Some(_)) => Vec::new(),
+                    (Some((_, kind)), None) => objects_of(world, kind)
+                        .into_iter()
+                        .filter(|id| objects.is_none_or(|allowed| allowed.contains(id)))
+                        .map(Some)
+                        .collect(),
+                };
+                for object in choices {
+                    let step = PlanStep {
+                        action: skill.id().to_string(),
+                        object: object.clone(),
+                    };
+                    if first_unmet(world, skill, &step, state).is_some() {
+                        continue;
+                    }
+                    let mut next = state.clone();
+                    apply(world, skill, &step, &mut next);
+                    let text = step_rule(skill, object.as_deref().map(literal).as_deref());
+                    out.push((step, text, next));
+                }
+            }
+            out
+        };
+        let mut index = 0;
+        while index < states.len() && index < MAX_STATES {
+            let state = states[index].clone();
+            let mut here = Vec::new();
+            for (_, text, next) in moves(&state, None) {
+                let target = match states.iter().position(|s| *s == next) {
+                    Some(position) => position,
+                    None if states.len() < MAX_STATES => {
+                        states.push(next);
+                        states.len() - 1
+                    }
+                    None => continue,
+                };
+                here.push((text, target));
+            }
+            // Loops over every object of a type whose body comes back to this state.
+            for kind in world.loopable_kinds() {
+                let mut bodies: Vec<Vec<String>> = Vec::new();
+                let mut stack: Vec<(BTreeSet<Fact>, Vec<String>, bool)> =
+                    vec![(state.clone(), Vec::new(), false)];
+                while let Some((at, body, uses_each)) = stack.pop() {
+                    if !body.is_empty() && uses_each && at == state {
+                        bodies.push(body.clone());
+                    }
+                    if body.len() == MAX_LOOP_BODY {
+                        continue;
+                    }
+                    for (step, text, next) in moves(&at, Some(&kind)) {
+                        let each = step.object.as_deref() == Some(EACH);
+                        let mut longer = body.clone();
+                        longer.push(text);
+                        stack.push((next, longer, uses_each || each));
+                    }
+                }
+                bodies.sort();
+                bodies.dedup();
+                for body in bodies {
+                    let text = format!(
+                        "\"{{\" ws {} ws \":\" ws {} ws \",\" ws {} ws \":\" ws \"[\" ws {} ws \"]\" ws \"}}\"",
+                        literal("for_each"),
+                        literal(&kind),
+                        literal("do"),
+                        body.join(" ws \",\" ws ")
+                    );
+                    here.push((text, index));
+                }
+            }
+            transitions.push(here);
+            index += 1;
+        }
+        transitions.resize(states.len().max(transitions.len()), Vec::new());
+        StateMachine { transitions }
+    }
+}
+
+fn step_schema(skill: &SkillInfo, objects: Option<Vec<String>>) -> Value {
+    match objects {
+        None => json!({
+            "type": "object",
+            "properties": {"action": {"const": skill.id()}},
+            "required": ["action"],
+            "additionalProperties": false
+        }),
+        Some(objects) => json!({
+            "type": "object",
+            "properties": {"action": {"const": skill.id()}, "object": {"enum": objects}},
+            "required": ["action", "object"],
+            "additionalProperties": false
+        }),
+    }
+}
+
+fn json_schema(world: &World) -> Value {
+    let available = world.available();
+    let text = json!({"type": "string", "maxLength": MAX_TEXT_CHARS});
+    let steps: Vec<Value> = available
+        .iter()
+        .map(|skill| {
+            let objects = skill
+                .signature
+                .params
+                .first()
+                .map(|(_, kind)| objects_of(world, kind));
+            step_schema(skill, objects)
+        })
+        .collect();
+    let mut items = steps.clone();
+    for kind in world.loopable_kinds() {
+        let mut body = steps.clone();
+        for skill in &available {
+            if skill.signature.params.first().map(|(_, k)| k) == Some(&kind) {
+                body.push(step_schema(skill, Some(vec![EACH.to_string()])));
+            }
+        }
+        items.push(json!({
+            "type": "object",
+            "properties": {
+                "for_each": {"const": kind},
+                "do": {"type": "array", "items": {"anyOf": body}, "minItems": 1, "maxItems": MAX_LOOP_BODY}
+            },
+            "required": ["for_each", "do"],
+            "additionalProperties": false
+        }));
+    }
+    let plan = json!({
+        "type": "object",
+        "properties": {
+            "thinking": text,
+            "plan": {"type": "array", "items": {"anyOf": items}, "minItems": 1, "maxItems": MAX_ITEMS}
+        },
+        "required": ["thinking", "plan"],
+        "additionalProperties": false
+    });
+    let refusal = json!({
+        "type": "object",
+        "properties": {"thinking": text, "refusal": text},
+        "required": ["thinking", "refusal"],
+        "additionalProperties": false
+    });
+    if available.is_empty() {
+        refusal
+    } else {
+        json!({"anyOf": [plan, refusal]})
+    }
+}

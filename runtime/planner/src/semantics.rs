@@ -1,0 +1,273 @@
+//! Plans checked against the skills' `requires` / `effects`, and completed where a chain
+//! of parameterless skills supplies what is missing.
+
+use std::collections::{BTreeSet, VecDeque};
+
+use drom_core::plan::PlanStep;
+use drom_core::semantics::{Literal, LiteralArg};
+
+use crate::world::{SkillInfo, World};
+
+/// A ground fact: predicate and object id (or none).
+pub type Fact = (String, Option<String>);
+
+/// A requirement of a step that does not hold when the step would run.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("step {step} ({action}) requires `{requirement}`, which does not hold then")]
+pub struct Unmet {
+    /// 1-based index in the plan.
+    pub step: usize,
+    /// The action.
+    pub action: String,
+    /// The requirement, ground (`holding(_)`, `drawer_open`).
+    pub requirement: String,
+}
+
+/// A step of a checked plan; `added` says why the planner inserted it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CheckedStep {
+    /// The skill call.
+    pub step: PlanStep,
+    /// `Some(reason)` for a step the registry's semantics inserted.
+    pub added: Option<String>,
+}
+
+/// The facts at the start, from the scene's `facts` (`hand_empty`, `drawer_open`).
+pub fn initial_state(world: &World) -> BTreeSet<Fact> {
+    world
+        .facts
+        .iter()
+        .filter_map(|text| Literal::parse(text, &[]).ok())
+        .filter(|literal| !literal.negated)
+        .map(|literal| {
+            let arg = match literal.arg {
+                Some(LiteralArg::Id(id)) => Some(id),
+                _ => None,
+            };
+            (literal.predicate, arg)
+        })
+        .collect()
+}
+
+/// The object a slot is bound to in this call: a parameter's argument, a fixture's one
+/// object of its type.
+fn bind(world: &World, skill: &SkillInfo, step: &PlanStep, slot: usize) -> Option<String> {
+    let name = skill.slots.get(slot)?;
+    let params = &skill.signature.params;
+    if let Some(position) = params.iter().position(|(n, _)| n == name) {
+        return if position == 0 {
+            step.object.clone()
+        } else {
+            None
+        };
+    }
+    let (_, kind) = skill.signature.fixtures.iter().find(|(n, _)| n == name)?;
+    world.scene.of_kind(kind).next().map(|o| o.id.0.clone())
+}
+
+enum Ground {
+    Exact(Fact),
+    AnyOf(String),
+}
+
+fn ground(world: &World, skill: &SkillInfo, step: &PlanStep, literal: &Literal) -> Ground {
+    let predicate = literal.predicate.clone();
+    match &literal.arg {
+        None => Ground::Exact((predicate, None)),
+        Some(LiteralArg::Any) => Ground::AnyOf(predicate),
+        Some(LiteralArg::Id(id)) => Ground::Exact((predicate, Some(id.clone()))),
+        Some(LiteralArg::Slot(slot)) => match bind(world, skill, step, *slot) {
+            Some(id) => Ground::Exact((predicate, Some(id))),
+            None => Ground::AnyOf(predicate),
+        },
+    }
+}
+
+fn holds(state: &BTreeSet<Fact>, ground: &Ground) -> bool {
+    match ground {
+        Ground::Exact(fact) => state.contains(fact),
+        Ground::AnyOf(predicate) => state.iter().any(|(p, _)| p == predicate),
+    }
+}
+
+fn describe(ground: &Ground, negated: bool) -> String {
+    let text = match ground {
+        Ground::Exact((p, None)) => p.clone(),
+        Ground::Exact((p, Some(id))) => format!("{p}({id})"),
+        Ground::AnyOf(p) => format!("{p}(_)"),
+    };
+    if negated { format!("not {text}") } else { text }
+}
+
+/// The first unmet requirement of `step` in `state`.
+pub(crate) fn first_unmet(
+    world: &World,
+    skill: &SkillInfo,
+    step: &PlanStep,
+    state: &BTreeSet<Fact>,
+) -> Option<(Literal, String)> {
+    skill.requires.iter().find_map(|literal| {
+        let ground = ground(world, skill, step, literal);
+        (holds(state, &ground) == literal.negated)
+            .then(|| (literal.clone(), describe(&ground, literal.negated)))
+    })
+}
+
+pub(crate) fn apply(world: &World, skill: &SkillInfo, step: &PlanStep, state: &mut BTreeSet<Fact>) {
+    for literal in &skill.effects {
+        let ground = ground(world, skill, step, literal);
+        match (literal.negated, ground) {
+            (true, Ground::Exact(fact)) => {
+                state.remove(&fact);
+            }
+            (true, Ground::AnyOf(predicate)) => state.retain(|(p, _)| *p != predicate),
+            (false, Ground::Exact(fact)) => {
+                state.insert(fact);
+            }
+            (false, Ground::AnyOf(predicate)) => {
+                state.insert((predicate, None));
+            }
+        }
+    }
+}
+
+/// Runs the plan symbolically; the state before each step, and the first unmet
+/// requirement if any. Steps of unknown skills change nothing (validation catches them).
+fn simulate(world: &World, steps: &[PlanStep]) -> (Vec<BTreeSet<Fact>>, Option<Unmet>) {
+    let mut state = initial_state(world);
+    let mut before = Vec::with_capacity(steps.len());
+    for (index, step) in steps.iter().enumerate() {
+        before.push(state.clone());
+        let Some(skill) = world.skill(&step.action) else {
+            continue;
+        };
+        if let Some((_, requirement)) = first_unmet(world, skill, step, &state) {
+            return (
+                before,
+                Some(Unmet {
+                    step: index + 1,
+                    action: step.action.clone(),
+                    requirement,
+                }),
+            );
+        }
+        apply(world, skill, step, &mut state);
+    }
+    (before, None)
+}
+
+/// Checks a plan against `requires` / `effects`.
+pub fn check(world: &World, steps: &[PlanStep]) -> Result<(), Unmet> {
+    match simulate(world, steps).1 {
+        Some(unmet) => Err(unmet),
+        None => Ok(()),
+    }
+}
+
+/// Checks a plan and, where a requirement is unmet, inserts the shortest chain (up to
+/// three) of parameterless available skills that achieves it from an earlier state
+/// without making anything true there false; tries the latest insertion point first.
+pub fn complete(world: &World, steps: &[PlanStep]) -> Result<Vec<CheckedStep>, Unmet> {
+    let mut current: Vec<CheckedStep> = steps
+        .iter()
+        .map(|step| CheckedStep {
+            step: step.clone(),
+            added: None,
+        })
+        .collect();
+    let helpers: Vec<&SkillInfo> = world
+        .available()
+        .into_iter()
+        .filter(|s| s.signature.params.is_empty())
+        .collect();
+    for _ in 0..6 {
+        let plain: Vec<PlanStep> = current.iter().map(|c| c.step.clone()).collect();
+        let (before, unmet) = simulate(world, &plain);
+        let Some(unmet) = unmet else {
+            return Ok(current);
+        };
+        let index = unmet.step - 1;
+        let skill = world.skill(&unmet.action).ok_or_else(|| unmet.clone())?;
+        let (literal, _) = first_unmet(world, skill, &plain[index], &before[index])
+            .ok_or_else(|| unmet.clone())?;
+        if literal.negated {
+            return Err(unmet);
+        }
+        let target = ground(world, skill, &plain[index], &literal);
+        let mut fixed = None;
+        for at in (0..=index).rev() {
+            let Some(chain) = achieve(world, &helpers, &before[at], &target) else {
+                continue;
+            };
+            let mut candidate = current.clone();
+            let reason = format!("{} needs `{}`", unmet.action, unmet.requirement);
+            for (offset, id) in chain.iter().enumerate() {
+                candidate.insert(
+                    at + offset,
+                    CheckedStep {
+                        step: PlanStep {
+                            action: id.clone(),
+                            object: None,
+                        },
+                        added: Some(reason.clone()),
+                    },
+                );
+            }
+            let plain: Vec<PlanStep> = candidate.iter().map(|c| c.step.clone()).collect();
+            match simulate(world, &plain).1 {
+                None => {
+                    fixed = Some(candidate);
+                    break;
+                }
+                Some(next) if next.step > unmet.step + chain.len() => {
+                    fixed = Some(candidate);
+                    break;
+                }
+                Some(_) => {}
+            }
+        }
+        match fixed {
+            Some(candidate) => current = candidate,
+            None => return Err(unmet),
+        }
+    }
+    let plain: Vec<PlanStep> = current.iter().map(|c| c.step.clone()).collect();
+    check(world, &plain).map(|()| current)
+}
+
+/// Breadth-first search for a chain of helper skills that makes `target` hold and
+/// keeps every fact of `start`.
+fn achieve(
+    world: &World,
+    helpers: &[&SkillInfo],
+    start: &BTreeSet<Fact>,
+    target: &Ground,
+) -> Option<Vec<String>> {
+    let mut queue = VecDeque::from([(start.clone(), Vec::<String>::new())]);
+    while let Some((state, chain)) = queue.pop_front() {
+        if !chain.is_empty() && holds(&state, target) && start.is_subset(&state) {
+            return Some(chain);
+        }
+        if chain.len() == 3 {
+            continue;
+        }
+        for skill in helpers {
+            let step = PlanStep {
+                action: skill.id().to_string(),
+                object: None,
+            };
+            if first_unmet(world, skill, &step, &state).is_some() {
+                continue;
+            }
+            let mut next = state.clone();
+            apply(world, skill, &step, &mut next);
+            if next == state {
+                continue;
+            }
+            let mut longer = chain.clone();
+            longer.push(skill.id().to_string());
+            queue.push_back((next, longer));
+        }
+    }
+    None
+}

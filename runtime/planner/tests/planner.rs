@@ -1,0 +1,397 @@
+//! The planner against the bundled registry: grammar, semantics, compiler, backends,
+//! and the real embedded model end to end.
+
+use std::io::{BufRead, BufReader, Read, Write};
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use drom_core::SceneFile;
+use drom_core::plan::{PlanItem, PlanStep};
+use drom_core::skill::SkillSpec;
+use drom_planner::compile::{Body, Header, plan_of_script, to_script};
+use drom_planner::grammar::constraint;
+use drom_planner::semantics::{check, complete};
+use drom_planner::{Backend, Decision, Embedded, OpenAiHttp, Planner, World};
+use drom_script::{DryRun, ScriptHost, SkillSignature};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn specs() -> Vec<SkillSpec> {
+    let robots = drom_core::robot::load_robots(&root().join("robots"));
+    let skills = drom_core::skill::load_skills(&root().join("skills"), &robots);
+    assert!(skills.errors.is_empty(), "{:?}", skills.errors);
+    skills.skills.into_iter().map(|s| s.spec).collect()
+}
+
+fn scene(name: &str) -> SceneFile {
+    SceneFile::load(&root().join("scenes").join(name)).unwrap()
+}
+
+fn world(name: &str) -> World {
+    World::new(&specs(), &scene(name))
+}
+
+fn step(action: &str, object: Option<&str>) -> PlanStep {
+    PlanStep {
+        action: action.to_string(),
+        object: object.map(str::to_string),
+    }
+}
+
+fn host(world: &World) -> ScriptHost {
+    let signatures: Vec<SkillSignature> =
+        world.skills.iter().map(|s| s.signature.clone()).collect();
+    ScriptHost::new(signatures, drom_core::Pose::identity())
+}
+
+#[test]
+fn a_missing_drawer_opening_is_inserted_and_marked() {
+    let world = world("table.yaml");
+    let plan = [
+        step("pick_cube", Some("red")),
+        step("place_in_drawer", None),
+    ];
+    let unmet = check(&world, &plan).unwrap_err();
+    assert_eq!(unmet.step, 2);
+    assert_eq!(unmet.requirement, "drawer_open");
+    let completed = complete(&world, &plan).unwrap();
+    let actions: Vec<&str> = completed.iter().map(|s| s.step.action.as_str()).collect();
+    assert_eq!(
+        actions,
+        ["grab_handle", "open_drawer", "pick_cube", "place_in_drawer"]
+    );
+    assert!(
+        completed[0]
+            .added
+            .as_deref()
+            .unwrap()
+            .contains("drawer_open")
+    );
+    assert!(completed[2].added.is_none());
+    let header = Header {
+        request: "put red in the drawer".into(),
+        planner: "test".into(),
+        thinking: None,
+        planned_at: "then".into(),
+    };
+    let script = to_script(&header, &Body::Steps(&completed));
+    assert!(
+        script.contains("grab_handle(); // added: place_in_drawer needs `drawer_open`"),
+        "{script}"
+    );
+}
+
+#[test]
+fn plans_the_registry_cannot_repair_are_left_unmet() {
+    let world = world("table.yaml");
+    // Nothing is held: no parameterless chain picks a cube without choosing one.
+    let unmet = complete(&world, &[step("place_in_drawer", None)]).unwrap_err();
+    assert_eq!(unmet.requirement, "holding(_)");
+    // Stacking a cube on itself.
+    let unmet = check(
+        &world,
+        &[
+            step("pick_cube", Some("red")),
+            step("stack_cube", Some("red")),
+        ],
+    )
+    .unwrap_err();
+    assert_eq!(unmet.requirement, "not holding(red)");
+    // Two picks in a row.
+    assert!(
+        check(
+            &world,
+            &[
+                step("pick_cube", Some("red")),
+                step("pick_cube", Some("blue"))
+            ]
+        )
+        .is_err()
+    );
+}
+
+#[test]
+fn the_grammar_only_holds_actions_and_objects_the_scene_allows() {
+    let mut scene = scene("table.yaml");
+    scene
+        .scene
+        .objects
+        .retain(|o| o.id.0 != "red" && o.id.0 != "drawer");
+    let world = World::new(&specs(), &scene);
+    let grammar = constraint(&world, None);
+    assert!(
+        !grammar.gbnf.contains("\\\"red\\\""),
+        "no red cube in the scene"
+    );
+    assert!(grammar.gbnf.contains("\\\"blue\\\""));
+    assert!(
+        !grammar.gbnf.contains("grab_handle"),
+        "no drawer, no drawer skills"
+    );
+    assert!(
+        !grammar.gbnf.contains("pick_battery"),
+        "no battery in this scene"
+    );
+    let schema = grammar.json_schema.to_string();
+    assert!(!schema.contains("\"red\"") && schema.contains("\"blue\""));
+    // Named objects narrow it further.
+    let named = constraint(&world, Some(&["blue".to_string()]));
+    assert!(!named.gbnf.contains("\\\"green\\\""));
+}
+
+fn dev_cases() -> Vec<(SceneFile, Vec<Vec<PlanStep>>)> {
+    let base = scene("lab.yaml");
+    let text = std::fs::read_to_string(root().join("tests/data/planner_dev.jsonl")).unwrap();
+    let mut cases = Vec::new();
+    for line in text.lines() {
+        let value: serde_json::Value = serde_json::from_str(line).unwrap();
+        if value.get("plans").is_none() {
+            continue;
+        }
+        let mut scene = base.clone();
+        if let Some(cubes) = value["scene"]["cubes"].as_array() {
+            let wanted: Vec<&str> = cubes.iter().filter_map(|c| c.as_str()).collect();
+            scene
+                .scene
+                .objects
+                .retain(|o| o.kind != "cube" || wanted.contains(&o.id.0.as_str()));
+        }
+        cases.push((
+            scene,
+            serde_json::from_value(value["plans"].clone()).unwrap(),
+        ));
+    }
+    cases
+}
+
+#[test]
+fn every_development_plan_survives_compile_parse_and_rehearsal() {
+    let header = Header {
+        request: "round trip".into(),
+        planner: "test".into(),
+        thinking: Some("a \"quoted\" thought\nover two lines".into()),
+        planned_at: "2026-12-14 12:00:00 UTC".into(),
+    };
+    let mut checked = 0;
+    for (scene, plans) in dev_cases() {
+        let world = World::new(&specs(), &scene);
+        let host = host(&world);
+        for plan in plans {
+            let items: Vec<PlanItem> = plan.iter().cloned().map(PlanItem::Step).collect();
+            let script = to_script(&header, &Body::Items(&items));
+            assert_eq!(
+                script,
+                to_script(&header, &Body::Items(&items)),
+                "deterministic"
+            );
+            let back = plan_of_script(&host, "plan.rhai", &script, &scene.scene).unwrap();
+            assert_eq!(back, plan, "{script}");
+            checked += 1;
+        }
+    }
+    assert!(checked >= 40, "{checked} plans");
+}
+
+#[test]
+fn a_loop_plan_compiles_to_a_loop_and_expands_in_the_scene() {
+    let world = world("table.yaml");
+    let items: Vec<PlanItem> = serde_json::from_str(
+        r#"[{"action": "grab_handle"}, {"action": "open_drawer"},
+            {"for_each": "cube", "do": [{"action": "pick_cube", "object": "each"}, {"action": "place_in_drawer"}]},
+            {"action": "close_drawer"}]"#,
+    )
+    .unwrap();
+    let steps = world.validate(&items).unwrap();
+    assert_eq!(steps.len(), 2 + 2 * 7 + 1);
+    assert!(check(&world, &steps).is_ok());
+    let header = Header {
+        request: "clean up".into(),
+        planner: "test".into(),
+        thinking: None,
+        planned_at: "now".into(),
+    };
+    let script = to_script(&header, &Body::Items(&items));
+    assert!(
+        script.contains("for object in scene().objects(\"cube\") {"),
+        "{script}"
+    );
+    let back = plan_of_script(&host(&world), "clean.rhai", &script, &world.scene).unwrap();
+    assert_eq!(back, steps);
+}
+
+/// A loopback server speaking OpenAI's chat-completions protocol: the first request gets
+/// a 503 (to exercise the retry), later ones a fixed answer; it records each body.
+fn fake_openai_server(
+    answer: &'static str,
+) -> (String, std::sync::mpsc::Receiver<serde_json::Value>) {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/v1", listener.local_addr().unwrap());
+    let (bodies, received) = std::sync::mpsc::channel();
+    std::thread::spawn(move || {
+        for (index, stream) in listener.incoming().enumerate().take(3) {
+            let mut stream = stream.unwrap();
+            let mut reader = BufReader::new(stream.try_clone().unwrap());
+            let mut request_line = String::new();
+            reader.read_line(&mut request_line).unwrap();
+            let mut length = 0;
+            let mut authorized = false;
+            loop {
+                let mut header = String::new();
+                reader.read_line(&mut header).unwrap();
+                if header.trim().is_empty() {
+                    break;
+                }
+                let lower = header.to_ascii_lowercase();
+                if let Some(value) = lower.strip_prefix("content-length:") {
+                    length = value.trim().parse().unwrap();
+                }
+                authorized |= lower.starts_with("authorization: bearer test-key");
+            }
+            let mut body = vec![0; length];
+            reader.read_exact(&mut body).unwrap();
+            let body: serde_json::Value = serde_json::from_slice(&body).unwrap();
+            assert!(
+                request_line.starts_with("POST /v1/chat/completions"),
+                "{request_line}"
+            );
+            assert!(authorized);
+            let _ = bodies.send(body);
+            let (status, reply) = if index == 0 {
+                (
+                    "503 Service Unavailable",
+                    "{\"error\": \"warming up\"}".to_string(),
+                )
+            } else {
+                let reply = serde_json::json!({
+                    "id": "x", "object": "chat.completion", "model": "test",
+                    "choices": [{"index": 0, "finish_reason": "stop",
+                                 "message": {"role": "assistant", "content": answer}}]
+                });
+                ("200 OK", reply.to_string())
+            };
+            write!(
+                stream,
+                "HTTP/1.1 {status}\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{reply}",
+                reply.len()
+            )
+            .unwrap();
+        }
+    });
+    (url, received)
+}
+
+#[test]
+fn the_http_backend_speaks_openai_chat_completions_with_a_json_schema() {
+    let answer = r#"{"thinking": "pick red, put it on blue", "plan": [{"action": "pick_cube", "object": "red"}, {"action": "stack_cube", "object": "blue"}]}"#;
+    let (url, bodies) = fake_openai_server(answer);
+    let backend = OpenAiHttp {
+        base_url: url,
+        model: "gpt-oss-120b".into(),
+        api_key: Some("test-key".into()),
+        timeout: Duration::from_secs(10),
+        retries: 2,
+    };
+    assert!(backend.describe().contains("gpt-oss-120b"));
+    let planner = Planner::new(Box::new(backend));
+    let world = world("table.yaml");
+    let planned = planner
+        .plan("stack the red cube on the blue one", &world, None)
+        .unwrap();
+    let Decision::Plan(plan) = planned.decision else {
+        panic!("{planned:?}")
+    };
+    assert_eq!(
+        plan.plain_steps(),
+        [
+            step("pick_cube", Some("red")),
+            step("stack_cube", Some("blue"))
+        ]
+    );
+    let first = bodies.recv().unwrap();
+    let retried = bodies.recv().unwrap();
+    assert_eq!(first, retried, "the 503 was retried with the same request");
+    assert_eq!(first["model"], "gpt-oss-120b");
+    assert_eq!(first["response_format"]["type"], "json_schema");
+    assert!(
+        first["messages"][0]["content"]
+            .as_str()
+            .unwrap()
+            .contains("\"stack_cube\"")
+    );
+    let schema = first["response_format"]["json_schema"]["schema"].to_string();
+    assert!(schema.contains("\"purple\"") && !schema.contains("\"battery\""));
+}
+
+fn embedded_model() -> PathBuf {
+    if let Ok(path) = std::env::var("DROM_LLM_MODEL") {
+        return PathBuf::from(path);
+    }
+    let home = std::env::var("DROM_HOME")
+        .map(PathBuf::from)
+        .unwrap_or_else(|_| {
+            PathBuf::from(std::env::var("HOME").unwrap_or_default()).join(".cache/drom")
+        });
+    home.join("models/llm").join(drom_planner::DEFAULT_LLM_FILE)
+}
+
+#[test]
+fn the_embedded_model_plans_refuses_and_cannot_name_absent_objects() {
+    let backend =
+        Embedded::load(&embedded_model()).expect("./run.sh test installs the bundled model");
+    let planner = Planner::new(Box::new(backend));
+    let world = world("table.yaml");
+
+    // A stack request: a valid plan whose script checks and dry-runs.
+    let request = "stack the red cube on the blue one";
+    let planned = planner.plan(request, &world, None).unwrap();
+    let Decision::Plan(plan) = &planned.decision else {
+        panic!("{planned:?}")
+    };
+    let steps = world.validate(&plan.items).unwrap();
+    assert!(check(&world, &steps).is_ok());
+    let header = Header {
+        request: request.into(),
+        planner: planned.backend.clone(),
+        thinking: Some(plan.thinking.clone()),
+        planned_at: "now".into(),
+    };
+    let script = to_script(&header, &Body::Items(&plan.items));
+    let host = host(&world);
+    let checked = host.check("stack.rhai", &script, &world.scene).unwrap();
+    let (dry_run, report) = host.run(
+        &checked,
+        DryRun::new(world.scene.clone(), drom_core::Pose::identity()),
+    );
+    assert!(report.is_ok());
+    assert_eq!(dry_run.log.len(), steps.len());
+
+    // Out of scope: refused, nothing planned.
+    let planned = planner
+        .plan("what is the capital of France?", &world, None)
+        .unwrap();
+    assert!(
+        matches!(planned.decision, Decision::Refusal { .. }),
+        "{planned:?}"
+    );
+
+    // The request names a cube the scene lacks: decoding cannot produce it.
+    let mut scene = scene("table.yaml");
+    scene.scene.objects.retain(|o| o.id.0 != "purple");
+    let world = World::new(&specs(), &scene);
+    let planned = planner
+        .plan("pick up the purple cube", &world, None)
+        .unwrap();
+    for output in &planned.outputs {
+        let value: serde_json::Value = serde_json::from_str(output).unwrap();
+        let objects: Vec<&str> = value["plan"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|step| step["object"].as_str())
+            .collect();
+        assert!(!objects.contains(&"purple"), "{output}");
+    }
+}
