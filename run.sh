@@ -133,7 +133,14 @@ demo() {
     say "generating 10 candidates for two skills"
     "$drom" generate --skill pick_cube --object 0.35,0.05,0.02,30 --n 10 || true
     "$drom" generate --skill stack_cube --object 0.4,0.08,0.0,15 --n 10 || true
-    say "done: datasets in $DROM_HOME/datasets, plots in $DROM_HOME/plots, model in $model"
+    say "running a task script (a dry run: no robot driver yet)"
+    "$drom" run scripts/clean_up.rhai --scene scenes/table.yaml || true
+    say "planning requests with the embedded LLM and running the compiled scripts"
+    for request in "stack the red cube on the blue one" "put every cube in the drawer" "bake me a cake"; do
+        echo "\$ drom ask \"$request\""
+        "$drom" ask "$request" --scene scenes/table.yaml || true
+    done
+    say "done: datasets in $DROM_HOME/datasets, plots in $DROM_HOME/plots, model in $model, plans in scripts/plans"
 }
 
 tests() {
@@ -153,8 +160,9 @@ tests() {
 case "${1:-}" in
     demo) demo ;;
     test) tests ;;
+    setup) setup ;;
     *)
-        echo "usage: ./run.sh demo | test" >&2
+        echo "usage: ./run.sh demo | test | setup" >&2
         exit 2
         ;;
 esac

@@ -21,7 +21,7 @@ augmentation:
       y: [-0.15, 0.15]
       z: [0.35, 0.50]
 # Symbolic semantics for the planner: what must hold before, what holds after.
-requires: [hand_empty]
+requires: [hand_empty, not drawer_open]
 effects: [handle_grasped, not hand_empty]
 planner:
   examples:

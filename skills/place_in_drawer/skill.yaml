@@ -43,7 +43,8 @@ planner:
       plan:
         - {action: grab_handle}
         - {action: open_drawer}
-        - for_each: cube
+        - action: for_each
+          object: cube
           do:
             - {action: pick_cube, object: each}
             - {action: place_in_drawer}
@@ -53,7 +54,8 @@ planner:
       plan:
         - {action: grab_handle}
         - {action: open_drawer}
-        - for_each: cube
+        - action: for_each
+          object: cube
           do:
             - {action: pick_cube, object: each}
             - {action: place_in_drawer}

@@ -775,7 +775,7 @@ pub fn eval_planner(cli: &Cli, args: &EvalPlannerArgs) -> anyhow::Result<ExitCod
         let planned = planner.plan(&case.text, &world, Some(&guide))?;
         latencies.push(planned.latency.as_secs_f64() * 1e3);
         outputs += planned.outputs.len();
-        retries += planned.outputs.len() - 1;
+        retries += planned.outputs.len().saturating_sub(1);
         invalid_outputs += planned
             .outputs
             .iter()

@@ -25,6 +25,13 @@ fn command(home: &Path, skills: &Path) -> Command {
             user_home.join(".cache/drom/models/all-MiniLM-L6-v2"),
         );
     }
+    if std::env::var_os("DROM_LLM_MODEL").is_none() {
+        let user_home = PathBuf::from(std::env::var_os("HOME").unwrap_or_default());
+        command.env(
+            "DROM_LLM_MODEL",
+            user_home.join(".cache/drom/models/llm/gemma-3-270m-q4_k_m.gguf"),
+        );
+    }
     command
 }
 
@@ -414,4 +421,168 @@ fn bad_diffusion_arguments_are_named() {
         stderr.contains("bad.yaml") && stderr.contains("missing field"),
         "{stderr}"
     );
+}
+
+#[test]
+fn every_bundled_script_checks_and_dry_runs() {
+    let home = tempfile::tempdir().unwrap();
+    let skills = root().join("skills");
+    let mut names = Vec::new();
+    for entry in std::fs::read_dir(root().join("scripts")).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "rhai") {
+            names.push(path);
+        }
+    }
+    names.sort();
+    assert!(names.len() >= 4, "{names:?}");
+    for path in &names {
+        let scene = root().join("scenes/table.yaml");
+        let run = drom(
+            home.path(),
+            &skills,
+            &[
+                "run",
+                path.to_str().unwrap(),
+                "--scene",
+                scene.to_str().unwrap(),
+                "--json",
+            ],
+        );
+        assert!(
+            run.status.success(),
+            "{}: {}{}",
+            path.display(),
+            text(&run.stdout),
+            text(&run.stderr)
+        );
+        let report: serde_json::Value = serde_json::from_slice(&run.stdout).unwrap();
+        assert_eq!(report["ok"], true);
+        if path.ends_with("clean_up.rhai") {
+            // Open, seven cubes picked and placed, close.
+            assert_eq!(report["calls"].as_array().unwrap().len(), 2 + 2 * 7 + 1);
+        }
+    }
+}
+
+#[test]
+fn a_bad_script_is_refused_with_its_line_and_nothing_runs() {
+    let home = tempfile::tempdir().unwrap();
+    let script = home.path().join("bad.rhai");
+    std::fs::write(
+        &script,
+        "grab_handle();\nopen_drawer();\npick_cube(\"pink\");\n",
+    )
+    .unwrap();
+    let run = drom(
+        home.path(),
+        &root().join("skills"),
+        &["run", script.to_str().unwrap()],
+    );
+    assert!(!run.status.success());
+    let stderr = text(&run.stderr);
+    assert!(stderr.contains("bad.rhai:3: no object `pink`"), "{stderr}");
+    assert!(stderr.contains("red, blue, green"), "{stderr}");
+    assert!(stderr.contains("nothing was run"), "{stderr}");
+}
+
+#[test]
+fn ask_routes_a_single_skill_request_to_a_one_line_script_and_runs_it() {
+    let home = tempfile::tempdir().unwrap();
+    let scripts = home.path().join("scripts");
+    let ask = drom(
+        home.path(),
+        &root().join("skills"),
+        &[
+            "ask",
+            "lift the green cube off the table",
+            "--scripts",
+            scripts.to_str().unwrap(),
+            "--scene",
+            root().join("scenes/table.yaml").to_str().unwrap(),
+        ],
+    );
+    assert!(
+        ask.status.success(),
+        "{}{}",
+        text(&ask.stdout),
+        text(&ask.stderr)
+    );
+    let stdout = text(&ask.stdout);
+    assert!(stdout.contains("route: skill `pick_cube`"), "{stdout}");
+    let saved = scripts.join("plans/lift-the-green-cube-off-the-table.rhai");
+    let script = std::fs::read_to_string(&saved).unwrap();
+    assert!(
+        script.contains("// Request: lift the green cube off the table"),
+        "{script}"
+    );
+    assert!(script.contains("// Planner: router"), "{script}");
+    assert!(
+        script.trim_end().ends_with("pick_cube(\"green\");"),
+        "{script}"
+    );
+    assert!(stdout.contains("1 skill calls, all succeeded"), "{stdout}");
+}
+
+#[test]
+fn plan_compiles_a_clean_up_to_a_script_that_reruns_without_the_llm() {
+    let home = tempfile::tempdir().unwrap();
+    let scripts = home.path().join("scripts");
+    let scene = root().join("scenes/table.yaml");
+    let plan = drom(
+        home.path(),
+        &root().join("skills"),
+        &[
+            "plan",
+            "put every cube in the drawer",
+            "--scripts",
+            scripts.to_str().unwrap(),
+            "--scene",
+            scene.to_str().unwrap(),
+            "--json",
+        ],
+    );
+    assert!(
+        plan.status.success(),
+        "{}{}",
+        text(&plan.stdout),
+        text(&plan.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&plan.stdout).unwrap();
+    assert!(
+        report["planner"].as_str().unwrap().contains("llama.cpp"),
+        "{report}"
+    );
+    let saved = PathBuf::from(report["saved"].as_str().unwrap());
+    let script = std::fs::read_to_string(&saved).unwrap();
+    assert!(script.contains("// Thinking: "), "{script}");
+    let rerun = drom(
+        home.path(),
+        &root().join("skills"),
+        &[
+            "run",
+            saved.to_str().unwrap(),
+            "--scene",
+            scene.to_str().unwrap(),
+            "--json",
+        ],
+    );
+    assert!(rerun.status.success(), "{script}\n{}", text(&rerun.stderr));
+    let calls: Vec<String> =
+        serde_json::from_slice::<serde_json::Value>(&rerun.stdout).unwrap()["calls"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|c| c["call"].as_str().unwrap().to_string())
+            .collect();
+    let planned: Vec<String> = report["decision"]["plan"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| match s["object"].as_str() {
+            Some(object) => format!("{}({object:?})", s["action"].as_str().unwrap()),
+            None => format!("{}()", s["action"].as_str().unwrap()),
+        })
+        .collect();
+    assert_eq!(calls, planned, "the saved script does what was planned");
 }

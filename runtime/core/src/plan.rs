@@ -1,5 +1,7 @@
 //! Plans: what the planner produces and skills give as few-shot examples (the paper's
-//! Appendix B JSON, plus a loop form for "every cube" requests).
+//! Appendix B JSON, plus a loop form for "every cube" requests:
+//! `{"action": "for_each", "object": "cube", "do": [...]}`, written like a step so that
+//! a small model reaches for it the way it reaches for any action).
 //!
 //! ```
 //! use drom_core::plan::{PlanItem, PlanStep, expand};
@@ -7,8 +9,8 @@
 //!
 //! let items: Vec<PlanItem> = serde_json::from_str(
 //!     r#"[{"action": "grab_handle"},
-//!         {"for_each": "cube", "do": [{"action": "pick_cube", "object": "each"},
-//!                                      {"action": "place_in_drawer"}]}]"#,
+//!         {"action": "for_each", "object": "cube",
+//!          "do": [{"action": "pick_cube", "object": "each"}, {"action": "place_in_drawer"}]}]"#,
 //! ).unwrap();
 //! let cube = |id: &str| SceneObject {
 //!     id: ObjectId(id.into()),
@@ -39,15 +41,28 @@ pub struct PlanStep {
     pub object: Option<String>,
 }
 
+/// The `action` of a loop entry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum LoopAction {
+    /// `"for_each"`.
+    #[serde(rename = "for_each")]
+    ForEach,
+}
+
 /// A plan entry: one step, or steps repeated for every object of a type in the scene.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(untagged)]
 pub enum PlanItem {
     /// One skill call.
     Step(PlanStep),
-    /// `{"for_each": "cube", "do": [...]}`; `"object": "each"` names the current one.
+    /// `{"action": "for_each", "object": "cube", "do": [...]}`; inside, `"object": "each"`
+    /// names the current one.
     ForEach {
+        /// Always `for_each`.
+        #[serde(rename = "action")]
+        marker: LoopAction,
         /// The object type iterated over, in scene order.
+        #[serde(rename = "object")]
         for_each: String,
         /// The steps done for each.
         #[serde(rename = "do")]
@@ -61,7 +76,7 @@ pub fn expand(items: &[PlanItem], scene: &Scene) -> Vec<PlanStep> {
     for item in items {
         match item {
             PlanItem::Step(step) => steps.push(step.clone()),
-            PlanItem::ForEach { for_each, body } => {
+            PlanItem::ForEach { for_each, body, .. } => {
                 for object in scene.of_kind(for_each) {
                     for step in body {
                         let object_id = match step.object.as_deref() {

@@ -1,4 +1,5 @@
 //! The real embedded model, end to end (installed by `./run.sh test`).
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // Test code: a failure should stop the test.
 
 use std::path::PathBuf;
 

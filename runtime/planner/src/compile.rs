@@ -71,7 +71,7 @@ pub fn to_script(header: &Header, body: &Body<'_>) -> String {
             for item in items.iter() {
                 match item {
                     PlanItem::Step(step) => out.push_str(&format!("{}\n", call(step))),
-                    PlanItem::ForEach { for_each, body } => {
+                    PlanItem::ForEach { for_each, body, .. } => {
                         out.push_str(&format!(
                             "for object in scene().objects({}) {{\n",
                             serde_json::to_string(for_each).unwrap_or_default()

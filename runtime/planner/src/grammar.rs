@@ -68,7 +68,7 @@ fn step_rule(skill: &SkillInfo, object_rule: Option<&str>) -> String {
 /// GBNF whose plans are runs of the skills' symbolic model: from the scene's facts, a
 /// step may follow only where its `requires` hold, and loops only where their body
 /// returns to the state it started in. Objects are those of `objects` (all the scene's
-/// when `None`).
+/// when `None`); loops only when no object is named.
 fn gbnf(world: &World, objects: Option<&[String]>) -> String {
     let available = world.available();
     let text = format!("\"\\\"\" [^\"\\\\\\x00-\\x1f]{{0,{MAX_TEXT_CHARS}}} \"\\\"\"");
@@ -173,8 +173,14 @@ impl StateMachine {
                 };
                 here.push((text, target));
             }
-            // Loops over every object of a type whose body comes back to this state.
-            for kind in world.loopable_kinds() {
+            // Loops over every object of a type whose body comes back to this state; not
+            // when the request names its objects (it asks for those, not for all).
+            let loops = if objects.is_some_and(|named| !named.is_empty()) {
+                Vec::new()
+            } else {
+                world.loopable_kinds()
+            };
+            for kind in loops {
                 let mut bodies: Vec<Vec<String>> = Vec::new();
                 let mut stack: Vec<(BTreeSet<Fact>, Vec<String>, bool)> =
                     vec![(state.clone(), Vec::new(), false)];
@@ -196,8 +202,10 @@ impl StateMachine {
                 bodies.dedup();
                 for body in bodies {
                     let text = format!(
-                        "\"{{\" ws {} ws \":\" ws {} ws \",\" ws {} ws \":\" ws \"[\" ws {} ws \"]\" ws \"}}\"",
+                        "\"{{\" ws {} ws \":\" ws {} ws \",\" ws {} ws \":\" ws {} ws \",\" ws {} ws \":\" ws \"[\" ws {} ws \"]\" ws \"}}\"",
+                        literal("action"),
                         literal("for_each"),
+                        literal("object"),
                         literal(&kind),
                         literal("do"),
                         body.join(" ws \",\" ws ")
@@ -255,10 +263,11 @@ fn json_schema(world: &World) -> Value {
         items.push(json!({
             "type": "object",
             "properties": {
-                "for_each": {"const": kind},
+                "action": {"const": "for_each"},
+                "object": {"const": kind},
                 "do": {"type": "array", "items": {"anyOf": body}, "minItems": 1, "maxItems": MAX_LOOP_BODY}
             },
-            "required": ["for_each", "do"],
+            "required": ["action", "object", "do"],
             "additionalProperties": false
         }));
     }

@@ -136,7 +136,9 @@ impl Planner {
             .collect();
         // Most relevant last: nearest the request, where small models look.
         shown.reverse();
-        let constraint = constraint(world, mentioned.as_deref());
+        // A request that names no object gets none by guess: only loops over every object
+        // of a type can take parameters then.
+        let constraint = constraint(world, Some(&named));
         let mut conversation = messages(world, &shown, request);
         let mut outputs = Vec::new();
         let mut last_problem = String::new();

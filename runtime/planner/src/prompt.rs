@@ -168,7 +168,7 @@ pub fn messages(world: &World, examples: &[Example], request: &str) -> Vec<(Stri
     let kinds = world.loopable_kinds();
     if !kinds.is_empty() {
         system.push_str(&format!(
-            "\nTo do steps for every {} in the scene, write {{\"for_each\": \"{}\", \"do\": [...]}} and use \"object\": \"{EACH}\" inside it.\n",
+            "\"for_each\": do steps for every {} in the scene, written {{\"action\": \"for_each\", \"object\": \"{}\", \"do\": [...]}} with \"object\": \"{EACH}\" inside\n",
             kinds.join(" or every "),
             kinds[0]
         ));

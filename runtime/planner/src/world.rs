@@ -140,7 +140,7 @@ impl World {
     /// Checks a plan's actions, objects and arities against the available skills.
     pub fn validate(&self, items: &[PlanItem]) -> Result<Vec<PlanStep>, InvalidStep> {
         for item in items {
-            if let PlanItem::ForEach { for_each, body } = item {
+            if let PlanItem::ForEach { for_each, body, .. } = item {
                 if !self.loopable_kinds().contains(for_each) {
                     return Err(InvalidStep {
                         step: 0,

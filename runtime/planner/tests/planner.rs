@@ -1,5 +1,6 @@
 //! The planner against the bundled registry: grammar, semantics, compiler, backends,
 //! and the real embedded model end to end.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // Test code: a failure should stop the test.
 
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::TcpListener;
@@ -200,7 +201,7 @@ fn a_loop_plan_compiles_to_a_loop_and_expands_in_the_scene() {
     let world = world("table.yaml");
     let items: Vec<PlanItem> = serde_json::from_str(
         r#"[{"action": "grab_handle"}, {"action": "open_drawer"},
-            {"for_each": "cube", "do": [{"action": "pick_cube", "object": "each"}, {"action": "place_in_drawer"}]},
+            {"action": "for_each", "object": "cube", "do": [{"action": "pick_cube", "object": "each"}, {"action": "place_in_drawer"}]},
             {"action": "close_drawer"}]"#,
     )
     .unwrap();

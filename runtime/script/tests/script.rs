@@ -1,5 +1,6 @@
 //! Script checks and the sandbox: every bad script is refused with its line, and no
 //! skill runs.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // Test code: a failure should stop the test.
 
 use drom_core::{ObjectId, ObjectPose, Pose, Scene, SceneObject};
 use drom_script::{DryRun, ErrorKind, Executor, Outcome, ScriptHost, SkillCall, SkillSignature};
