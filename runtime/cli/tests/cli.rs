@@ -474,10 +474,16 @@ fn a_bad_script_is_refused_with_its_line_and_nothing_runs() {
         "grab_handle();\nopen_drawer();\npick_cube(\"pink\");\n",
     )
     .unwrap();
+    let scene = root().join("scenes/lab.yaml");
     let run = drom(
         home.path(),
         &root().join("skills"),
-        &["run", script.to_str().unwrap()],
+        &[
+            "run",
+            script.to_str().unwrap(),
+            "--scene",
+            scene.to_str().unwrap(),
+        ],
     );
     assert!(!run.status.success());
     let stderr = text(&run.stderr);
@@ -585,4 +591,28 @@ fn plan_compiles_a_clean_up_to_a_script_that_reruns_without_the_llm() {
         })
         .collect();
     assert_eq!(calls, planned, "the saved script does what was planned");
+}
+
+#[test]
+fn an_out_of_scope_request_is_refused_and_no_script_is_saved() {
+    let home = tempfile::tempdir().unwrap();
+    let scripts = home.path().join("scripts");
+    let scene = root().join("scenes/table.yaml");
+    let plan = drom(
+        home.path(),
+        &root().join("skills"),
+        &[
+            "plan",
+            "what is the capital of France?",
+            "--scripts",
+            scripts.to_str().unwrap(),
+            "--scene",
+            scene.to_str().unwrap(),
+        ],
+    );
+    assert!(!plan.status.success());
+    let stdout = text(&plan.stdout);
+    assert!(stdout.contains("refused"), "{stdout}");
+    assert!(stdout.contains("out of scope"), "{stdout}");
+    assert!(!scripts.join("plans").exists(), "nothing saved");
 }

@@ -339,7 +339,7 @@ fn embedded_model() -> PathBuf {
 }
 
 #[test]
-fn the_embedded_model_plans_refuses_and_cannot_name_absent_objects() {
+fn the_embedded_model_plans_and_cannot_name_absent_objects() {
     let backend =
         Embedded::load(&embedded_model()).expect("./run.sh test installs the bundled model");
     let planner = Planner::new(Box::new(backend));
@@ -369,14 +369,8 @@ fn the_embedded_model_plans_refuses_and_cannot_name_absent_objects() {
     assert!(report.is_ok());
     assert_eq!(dry_run.log.len(), steps.len());
 
-    // Out of scope: refused, nothing planned.
-    let planned = planner
-        .plan("what is the capital of France?", &world, None)
-        .unwrap();
-    assert!(
-        matches!(planned.decision, Decision::Refusal { .. }),
-        "{planned:?}"
-    );
+    // Out-of-scope requests are refused by the CLI's MiniLM scope check before the model
+    // is asked (Gemma 3 270M alone plans for almost anything): see the CLI tests.
 
     // The request names a cube the scene lacks: decoding cannot produce it.
     let mut scene = scene("table.yaml");
