@@ -603,11 +603,19 @@ pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
                     ),
                 }
             }
-            println!("route: skill `{skill}` (prediction set {{{skill}}})");
             let step = PlanStep {
                 action: skill.clone(),
                 object: call_args.first().cloned(),
             };
+            // The router knows words, not state: a skill whose requirements do not hold
+            // in this scene (placing with nothing in hand) goes to the planner instead.
+            let world = world(&loaded, &scene);
+            if let Err(unmet) = drom_planner::semantics::check(&world, std::slice::from_ref(&step))
+            {
+                println!("route: skill `{skill}`, but {unmet}: asking the planner");
+                return plan_and_run(cli, args, &loaded, &scene, language);
+            }
+            println!("route: skill `{skill}` (prediction set {{{skill}}})");
             let header = Header {
                 request: args.request.clone(),
                 planner: "router (all-MiniLM-L6-v2 + clustered conformal prediction)".to_string(),
@@ -622,28 +630,48 @@ pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
                 "route: planner (prediction set {{{}}})",
                 classified.routing.set.join(", ")
             );
-            let world = world(&loaded, &scene);
-            let planner = planner(&args.llm)?;
-            let guide = LanguageGuide::new(language.encoder, language.router);
-            let planned = planner.plan(&args.request, &world, Some(&guide))?;
-            match script_of(&planned, &args.request) {
-                Some(script) => script,
-                None => {
-                    print_refusal(&planned);
-                    return Ok(ExitCode::FAILURE);
-                }
-            }
+            return plan_and_run(cli, args, &loaded, &scene, language);
         }
     };
-    let path = save(&args.scripts, &args.request, &script)?;
+    save_and_run(cli, args, &loaded, &scene, &script)
+}
+
+fn plan_and_run(
+    cli: &Cli,
+    args: &AskArgs,
+    loaded: &Loaded,
+    scene: &SceneFile,
+    language: crate::language::Language,
+) -> anyhow::Result<ExitCode> {
+    let world = world(loaded, scene);
+    let planner = planner(&args.llm)?;
+    let guide = LanguageGuide::new(language.encoder, language.router);
+    let planned = planner.plan(&args.request, &world, Some(&guide))?;
+    match script_of(&planned, &args.request) {
+        Some(script) => save_and_run(cli, args, loaded, scene, &script),
+        None => {
+            print_refusal(&planned);
+            Ok(ExitCode::FAILURE)
+        }
+    }
+}
+
+fn save_and_run(
+    cli: &Cli,
+    args: &AskArgs,
+    loaded: &Loaded,
+    scene: &SceneFile,
+    script: &str,
+) -> anyhow::Result<ExitCode> {
+    let path = save(&args.scripts, &args.request, script)?;
     print!("{script}");
     println!("saved {}", path.display());
     check_and_run(
         cli,
-        &loaded,
+        loaded,
         &path.display().to_string(),
-        &script,
-        &scene,
+        script,
+        scene,
         &args.model,
         false,
     )
