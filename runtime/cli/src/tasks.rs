@@ -240,21 +240,23 @@ impl LanguageGuide {
         Ok(LanguageGuide::new(encoder, router))
     }
 
-    /// Embeddings of the request and of every example query (cached).
+    /// Embeddings of the request and of every example query, cached: the scope check and
+    /// the ranking of one request share them, and example queries repeat across requests.
     fn embed(&self, request: &str, examples: &[Example]) -> Option<(Vec<f32>, Vec<Vec<f32>>)> {
         let mut cache = self.cache.lock().ok()?;
-        let missing: Vec<&str> = examples
-            .iter()
-            .map(|e| e.query.as_str())
-            .filter(|q| !cache.contains_key(*q))
-            .collect();
-        if !missing.is_empty() {
-            let embeddings = self.encoder.encode(&missing).ok()?;
-            for (query, embedding) in missing.iter().zip(embeddings) {
-                cache.insert((*query).to_string(), embedding);
+        let mut missing: Vec<&str> = Vec::new();
+        for text in examples.iter().map(|e| e.query.as_str()).chain([request]) {
+            if !cache.contains_key(text) && !missing.contains(&text) {
+                missing.push(text);
             }
         }
-        let request = self.encoder.encode(&[request]).ok()?.pop()?;
+        if !missing.is_empty() {
+            let embeddings = self.encoder.encode(&missing).ok()?;
+            for (text, embedding) in missing.iter().zip(embeddings) {
+                cache.insert((*text).to_string(), embedding);
+            }
+        }
+        let request = cache.get(request)?.clone();
         let examples = examples
             .iter()
             .map(|e| cache.get(&e.query).cloned().unwrap_or_default())
@@ -587,6 +589,7 @@ pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
     let language = prepare(cli, &router_args)?;
     let loaded = load(cli)?;
     let classified = language.classify(&args.request)?;
+    let world = world(&loaded, &scene);
     let script = match &classified.routing.decision {
         Route::Skill { skill } => {
             let mut call_args = Vec::new();
@@ -609,11 +612,10 @@ pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
             };
             // The router knows words, not state: a skill whose requirements do not hold
             // in this scene (placing with nothing in hand) goes to the planner instead.
-            let world = world(&loaded, &scene);
             if let Err(unmet) = drom_planner::semantics::check(&world, std::slice::from_ref(&step))
             {
                 println!("route: skill `{skill}`, but {unmet}: asking the planner");
-                return plan_and_run(cli, args, &loaded, &scene, language);
+                return plan_and_run(cli, args, &loaded, &scene, &world, language);
             }
             println!("route: skill `{skill}` (prediction set {{{skill}}})");
             let header = Header {
@@ -630,7 +632,7 @@ pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
                 "route: planner (prediction set {{{}}})",
                 classified.routing.set.join(", ")
             );
-            return plan_and_run(cli, args, &loaded, &scene, language);
+            return plan_and_run(cli, args, &loaded, &scene, &world, language);
         }
     };
     save_and_run(cli, args, &loaded, &scene, &script)
@@ -641,12 +643,12 @@ fn plan_and_run(
     args: &AskArgs,
     loaded: &Loaded,
     scene: &SceneFile,
+    world: &World,
     language: crate::language::Language,
 ) -> anyhow::Result<ExitCode> {
-    let world = world(loaded, scene);
     let planner = planner(&args.llm)?;
     let guide = LanguageGuide::new(language.encoder, language.router);
-    let planned = planner.plan(&args.request, &world, Some(&guide))?;
+    let planned = planner.plan(&args.request, world, Some(&guide))?;
     match script_of(&planned, &args.request) {
         Some(script) => save_and_run(cli, args, loaded, scene, &script),
         None => {
@@ -714,10 +716,11 @@ fn parse_plans(value: &serde_json::Value) -> anyhow::Result<Vec<Vec<PlanStep>>> 
     Ok(serde_json::from_value(value.clone())?)
 }
 
-fn read_planner_cases(path: &Path, base: &SceneFile) -> anyhow::Result<Vec<PlannerCase>> {
+/// The non-blank lines of a labelled JSONL file: (line number, `text`, the whole record).
+fn read_labelled(path: &Path) -> anyhow::Result<Vec<(usize, String, serde_json::Value)>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut cases = Vec::new();
+    let mut records = Vec::new();
     for (index, line) in text.lines().enumerate() {
         let number = index + 1;
         if line.trim().is_empty() {
@@ -729,6 +732,14 @@ fn read_planner_cases(path: &Path, base: &SceneFile) -> anyhow::Result<Vec<Plann
             .as_str()
             .ok_or_else(|| anyhow!("{}:{number}: `text`: expected a string", path.display()))?
             .to_string();
+        records.push((number, text, value));
+    }
+    Ok(records)
+}
+
+fn read_planner_cases(path: &Path, base: &SceneFile) -> anyhow::Result<Vec<PlannerCase>> {
+    let mut cases = Vec::new();
+    for (number, text, value) in read_labelled(path)? {
         let mut scene = base.clone();
         if let Some(cubes) = value["scene"]["cubes"].as_array() {
             let wanted: Vec<&str> = cubes.iter().filter_map(|c| c.as_str()).collect();
@@ -780,6 +791,34 @@ struct Tally {
     correct: usize,
 }
 
+impl Tally {
+    fn add(&mut self, correct: bool) {
+        self.n += 1;
+        self.correct += usize::from(correct);
+    }
+
+    fn percent(&self) -> f64 {
+        100.0 * self.correct as f64 / self.n.max(1) as f64
+    }
+
+    fn total<'a>(tallies: impl Iterator<Item = &'a Tally>) -> Tally {
+        tallies.fold(Tally::default(), |a, t| Tally {
+            n: a.n + t.n,
+            correct: a.correct + t.correct,
+        })
+    }
+}
+
+/// A produced plan (`None`: a refusal) is right when it equals one of the gold plans, or
+/// when both refuse.
+fn matches_gold(gold: &Option<Vec<Vec<PlanStep>>>, produced: &Option<Vec<PlanStep>>) -> bool {
+    match (gold, produced) {
+        (None, None) => true,
+        (Some(gold), Some(plan)) => gold.iter().any(|g| g == plan),
+        _ => false,
+    }
+}
+
 pub fn eval_planner(cli: &Cli, args: &EvalPlannerArgs) -> anyhow::Result<ExitCode> {
     let loaded = load(cli)?;
     if !cli.json {
@@ -813,14 +852,8 @@ pub fn eval_planner(cli: &Cli, args: &EvalPlannerArgs) -> anyhow::Result<ExitCod
             Decision::Plan(plan) => Some(plan.plain_steps()),
             Decision::Refusal { .. } => None,
         };
-        let correct = match (&case.gold, &produced) {
-            (None, None) => true,
-            (Some(gold), Some(plan)) => gold.iter().any(|g| g == plan),
-            _ => false,
-        };
-        let tally = tallies.entry(case.task.clone()).or_default();
-        tally.n += 1;
-        tally.correct += usize::from(correct);
+        let correct = matches_gold(&case.gold, &produced);
+        tallies.entry(case.task.clone()).or_default().add(correct);
         if cli.json {
             println!(
                 "{}",
@@ -831,15 +864,12 @@ pub fn eval_planner(cli: &Cli, args: &EvalPlannerArgs) -> anyhow::Result<ExitCod
     }
     bar.finish_and_clear();
     latencies.sort_by(f64::total_cmp);
-    let total: Tally = tallies.values().fold(Tally::default(), |a, t| Tally {
-        n: a.n + t.n,
-        correct: a.correct + t.correct,
-    });
+    let total = Tally::total(tallies.values());
     let summary = json!({
         "planner": planner.describe(),
         "lines": cases.len(),
-        "per_task": tallies.iter().map(|(k, t)| (k.clone(), json!({"n": t.n, "accuracy": t.correct as f64 / t.n.max(1) as f64}))).collect::<serde_json::Map<_, _>>(),
-        "overall_accuracy": total.correct as f64 / total.n.max(1) as f64,
+        "per_task": tallies.iter().map(|(k, t)| (k.clone(), json!({"n": t.n, "accuracy": t.percent() / 100.0}))).collect::<serde_json::Map<_, _>>(),
+        "overall_accuracy": total.percent() / 100.0,
         "model_outputs": outputs,
         "invalid_output_rate": invalid_outputs as f64 / outputs.max(1) as f64,
         "retries": retries,
@@ -856,18 +886,9 @@ pub fn eval_planner(cli: &Cli, args: &EvalPlannerArgs) -> anyhow::Result<ExitCod
             } else {
                 task.as_str()
             };
-            println!(
-                "{label:<12} {:>5} {:>8.1}%",
-                tally.n,
-                100.0 * tally.correct as f64 / tally.n.max(1) as f64
-            );
+            println!("{label:<12} {:>5} {:>8.1}%", tally.n, tally.percent());
         }
-        println!(
-            "{:<12} {:>5} {:>8.1}%",
-            "overall",
-            total.n,
-            100.0 * total.correct as f64 / total.n.max(1) as f64
-        );
+        println!("{:<12} {:>5} {:>8.1}%", "overall", total.n, total.percent());
         println!(
             "invalid outputs: {invalid_outputs} of {outputs} ({:.1}%); plans re-asked after a failed check: {retries}",
             100.0 * invalid_outputs as f64 / outputs.max(1) as f64
@@ -910,18 +931,7 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
     let world = world(&loaded, &scene);
     let planner = planner(&args.llm)?;
     let guide = LanguageGuide::load(&loaded)?;
-    let text = std::fs::read_to_string(&args.data)
-        .with_context(|| format!("cannot read {}", args.data.display()))?;
-    let mut lines: Vec<serde_json::Value> = Vec::new();
-    for (index, line) in text.lines().enumerate() {
-        if line.trim().is_empty() {
-            continue;
-        }
-        lines.push(
-            serde_json::from_str(line)
-                .with_context(|| format!("{}:{}: not JSON", args.data.display(), index + 1))?,
-        );
-    }
+    let mut lines = read_labelled(&args.data)?;
     if let Some(limit) = args.limit {
         lines.truncate(limit);
     }
@@ -929,8 +939,8 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
     let mut routed_ms = Vec::new();
     let mut planner_only_ms = Vec::new();
     let bar = indicatif::ProgressBar::new(lines.len() as u64);
-    for value in &lines {
-        let request = value["text"].as_str().unwrap_or_default();
+    for (number, request, value) in &lines {
+        let request = request.as_str();
         let (kind, gold): (&str, Option<Vec<Vec<PlanStep>>>) =
             if let Some(skill) = value["skill"].as_str() {
                 let object = value["args"]
@@ -948,7 +958,9 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
             } else if value["ood"].as_bool() == Some(true) {
                 ("ood", None)
             } else {
-                ("task", Some(parse_plans(&value["plans"])?))
+                let plans = parse_plans(&value["plans"])
+                    .with_context(|| format!("{}:{number}: `plans`", args.data.display()))?;
+                ("task", Some(plans))
             };
         let started = Instant::now();
         let classified = language.classify(request)?;
@@ -978,14 +990,8 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
                     * 1e3,
             );
         }
-        let correct = match (&gold, &produced) {
-            (None, None) => true,
-            (Some(gold), Some(plan)) => gold.iter().any(|g| g == plan),
-            _ => false,
-        };
-        let tally = tallies.entry(kind).or_default();
-        tally.n += 1;
-        tally.correct += usize::from(correct);
+        let correct = matches_gold(&gold, &produced);
+        tallies.entry(kind).or_default().add(correct);
         if cli.json {
             println!(
                 "{}",
@@ -995,25 +1001,13 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
         bar.inc(1);
     }
     bar.finish_and_clear();
-    let total = tallies.values().fold(Tally::default(), |a, t| Tally {
-        n: a.n + t.n,
-        correct: a.correct + t.correct,
-    });
+    let total = Tally::total(tallies.values());
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     println!("planner: {}", planner.describe());
     for (kind, tally) in &tallies {
-        println!(
-            "{kind:<8} {:>5} {:>8.1}%",
-            tally.n,
-            100.0 * tally.correct as f64 / tally.n.max(1) as f64
-        );
+        println!("{kind:<8} {:>5} {:>8.1}%", tally.n, tally.percent());
     }
-    println!(
-        "{:<8} {:>5} {:>8.1}%",
-        "overall",
-        total.n,
-        100.0 * total.correct as f64 / total.n.max(1) as f64
-    );
+    println!("{:<8} {:>5} {:>8.1}%", "overall", total.n, total.percent());
     println!("average latency with routing: {:.0} ms", mean(&routed_ms));
     if args.planner_only {
         println!(

@@ -616,3 +616,32 @@ fn an_out_of_scope_request_is_refused_and_no_script_is_saved() {
     assert!(stdout.contains("out of scope"), "{stdout}");
     assert!(!scripts.join("plans").exists(), "nothing saved");
 }
+
+#[test]
+fn a_bad_planner_eval_line_is_named_before_any_model_runs() {
+    let home = tempfile::tempdir().unwrap();
+    let data = home.path().join("tasks.jsonl");
+    std::fs::write(
+        &data,
+        "{\"text\": \"stack red on blue\", \"plans\": [[{\"action\": \"pick_cube\", \"object\": \"red\"}]]}\n\n{\"plans\": []}\n",
+    )
+    .unwrap();
+    let eval = drom(
+        home.path(),
+        &root().join("skills"),
+        &[
+            "eval",
+            "planner",
+            "--data",
+            data.to_str().unwrap(),
+            "--scene",
+            root().join("scenes/lab.yaml").to_str().unwrap(),
+        ],
+    );
+    assert!(!eval.status.success());
+    let stderr = text(&eval.stderr);
+    assert!(
+        stderr.contains("tasks.jsonl:3: `text`: expected a string"),
+        "{stderr}"
+    );
+}

@@ -148,3 +148,37 @@ impl SceneFile {
         })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scene_files_name_the_line_and_what_is_wrong() {
+        let path = std::path::Path::new("scenes/bad.yaml");
+        let ok = SceneFile::parse(
+            path,
+            "objects:\n  - {id: red, type: cube, x: 0.3, y: 0, z: 0.02}\n",
+        )
+        .unwrap();
+        assert_eq!(ok.facts, ["hand_empty"]);
+        assert_eq!(ok.scene.objects[0].pose.yaw_rad, 0.0);
+
+        let twice = "objects:\n  - {id: red, type: cube, x: 0.3, y: 0, z: 0}\n  - {id: red, type: cube, x: 0.4, y: 0, z: 0}\n";
+        let error = SceneFile::parse(path, twice).unwrap_err().to_string();
+        assert!(
+            error.starts_with("scenes/bad.yaml:3: `objects[1]`"),
+            "{error}"
+        );
+        assert!(error.contains("`red` a second time"), "{error}");
+
+        let nan = "objects:\n  - {id: red, type: cube, x: .nan, y: 0, z: 0}\n";
+        let error = SceneFile::parse(path, nan).unwrap_err().to_string();
+        assert!(error.contains("finite x, y, z"), "{error}");
+
+        let unknown = "objects:\n  - {id: red, kind: cube, x: 0, y: 0, z: 0}\n";
+        let error = SceneFile::parse(path, unknown).unwrap_err().to_string();
+        assert!(error.starts_with("scenes/bad.yaml:2"), "{error}");
+        assert!(error.contains("kind"), "{error}");
+    }
+}

@@ -561,16 +561,20 @@ struct ScriptPose {
     gripper: f64,
 }
 
-fn standard_function_names() -> BTreeSet<String> {
-    Engine::new()
-        .gen_fn_signatures(true)
-        .into_iter()
-        .filter_map(|signature| {
-            let name = signature.split('(').next()?.trim();
-            let name = name.rsplit(' ').next()?;
-            Some(name.to_string())
-        })
-        .collect()
+/// The standard library's function names; the same for every engine, so listed once.
+fn standard_function_names() -> &'static BTreeSet<String> {
+    static NAMES: std::sync::OnceLock<BTreeSet<String>> = std::sync::OnceLock::new();
+    NAMES.get_or_init(|| {
+        Engine::new()
+            .gen_fn_signatures(true)
+            .into_iter()
+            .filter_map(|signature| {
+                let name = signature.split('(').next()?.trim();
+                let name = name.rsplit(' ').next()?;
+                Some(name.to_string())
+            })
+            .collect()
+    })
 }
 
 /// Turns rhai's error into one for people, with the line of the innermost cause.
