@@ -39,6 +39,20 @@ pub enum ScheduleKind {
     Cosine { s: f64 },
 }
 
+/// What the denoiser predicts from x_t.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Prediction {
+    /// The added noise ε (DDPM, MPD). At the schedule's noisy end x̂₀ = (x_t − √(1−ᾱ)ε̂)/√ᾱ
+    /// multiplies every error in ε̂ by 1/√ᾱ (10⁵ at MPD's last step), so a model trained for
+    /// minutes samples noise. The default of checkpoints written before `v` existed.
+    #[default]
+    Epsilon,
+    /// v = √ᾱ ε − √(1−ᾱ) x₀ (Salimans & Ho 2022): ε at low noise, −x₀ at high noise, so
+    /// x̂₀ = √ᾱ x_t − √(1−ᾱ) v̂ never amplifies an error.
+    V,
+}
+
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DiffusionConfig {
@@ -47,6 +61,9 @@ pub struct DiffusionConfig {
     pub schedule: ScheduleKind,
     /// DDIM steps at sampling time.
     pub ddim_steps: usize,
+    /// The training target (MSE loss either way).
+    #[serde(default)]
+    pub prediction: Prediction,
 }
 
 /// Learning-rate schedule.
@@ -176,6 +193,7 @@ impl DiffusionConfig {
                 beta_end: 1.0,
             },
             ddim_steps: 25,
+            prediction: Prediction::V,
         }
     }
 

@@ -18,7 +18,9 @@ pub mod schedule;
 pub mod train;
 
 pub use checkpoint::{CheckpointManifest, check_skill_set, load, save};
-pub use config::{Config, DiffusionConfig, LrSchedule, ScheduleKind, TrainConfig, UnetConfig};
+pub use config::{
+    Config, DiffusionConfig, LrSchedule, Prediction, ScheduleKind, TrainConfig, UnetConfig,
+};
 pub use data::{SkillConditioning, SkillMeta, SkillSource, TrainingSet};
 pub use error::DiffusionError;
 pub use model::{Conditioning, TemporalUnet};

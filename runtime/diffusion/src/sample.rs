@@ -9,6 +9,7 @@ use rand_distr::StandardNormal;
 
 use crate::DiffusionError;
 use crate::checkpoint::CheckpointManifest;
+use crate::config::Prediction;
 use crate::data::SkillMeta;
 use crate::model::{Conditioning, OBJECT_FEATURES, TemporalUnet, timestep_embedding};
 use crate::schedule::NoiseSchedule;
@@ -164,6 +165,7 @@ impl DiffusionModel {
         let mut x: Vec<f32> = (0..n * h * d).map(|_| rng.sample(StandardNormal)).collect();
         inpaint(&mut x, &start_norm, h * d);
         let timesteps = self.schedule.ddim_timesteps(ddim_steps);
+        let prediction = self.manifest.config.diffusion.prediction;
         for (i, &t) in timesteps.iter().enumerate() {
             let ab = self.schedule.alphas_cumprod[t];
             let ab_prev = timesteps
@@ -171,7 +173,7 @@ impl DiffusionModel {
                 .map_or(1.0, |&next| self.schedule.alphas_cumprod[next]);
             let input = Tensor::<3>::from_data(TensorData::new(x.clone(), [n, h, d]), device);
             let t_embedding = timestep_embedding(&vec![t; n], cfg.base_channels, device);
-            let eps = self
+            let output = self
                 .model
                 .forward_with_context(input, t_embedding, context.clone(), mask.clone())
                 .into_data()
@@ -181,10 +183,14 @@ impl DiffusionModel {
                 })?;
             let (sa, sb) = (ab.sqrt() as f32, (1.0 - ab).sqrt() as f32);
             let (sa_prev, sb_prev) = (ab_prev.sqrt() as f32, (1.0 - ab_prev).sqrt() as f32);
-            for (xi, &ei) in x.iter_mut().zip(&eps) {
-                let x0 = ((*xi - sb * ei) / sa).clamp(-X0_CLIP, X0_CLIP);
+            for (xi, &out) in x.iter_mut().zip(&output) {
+                let x0 = match prediction {
+                    Prediction::Epsilon => (*xi - sb * out) / sa,
+                    Prediction::V => sa * *xi - sb * out,
+                }
+                .clamp(-X0_CLIP, X0_CLIP);
                 // ε consistent with the clipped x̂₀ keeps the update on the DDIM path.
-                let e = if sb > 0.0 { (*xi - sa * x0) / sb } else { ei };
+                let e = if sb > 0.0 { (*xi - sa * x0) / sb } else { out };
                 *xi = sa_prev * x0 + sb_prev * e;
             }
             inpaint(&mut x, &start_norm, h * d);

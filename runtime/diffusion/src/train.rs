@@ -13,7 +13,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::DiffusionError;
-use crate::config::Config;
+use crate::config::{Config, Prediction};
 use crate::data::TrainingSet;
 use crate::model::{Conditioning, OBJECT_FEATURES, TemporalUnet, timestep_embedding};
 use crate::schedule::NoiseSchedule;
@@ -76,7 +76,8 @@ pub struct TrainOutcome {
 /// A batch of model inputs on the host.
 struct HostBatch {
     x_noisy: Vec<f32>,
-    noise: Vec<f32>,
+    /// What the denoiser should output: ε or v, per [`Prediction`].
+    target: Vec<f32>,
     steps: Vec<usize>,
     language: Vec<f32>,
     objects: Vec<f32>,
@@ -285,7 +286,7 @@ fn host_batch(
     let len = indices.len();
     let mut batch = HostBatch {
         x_noisy: Vec::with_capacity(len * h * d),
-        noise: Vec::with_capacity(len * h * d),
+        target: Vec::with_capacity(len * h * d),
         steps: Vec::with_capacity(len),
         language: Vec::with_capacity(len * set.language_dim()),
         objects: Vec::with_capacity(len * k * OBJECT_FEATURES),
@@ -299,7 +300,10 @@ fn host_batch(
         let x0 = &set.trajectories[i * h * d..(i + 1) * h * d];
         for (j, &x) in x0.iter().enumerate() {
             let eps: f32 = rng.sample(StandardNormal);
-            batch.noise.push(eps);
+            batch.target.push(match config.diffusion.prediction {
+                Prediction::Epsilon => eps,
+                Prediction::V => a * eps - b * x,
+            });
             // Inpainting: the first waypoint is the known start, never noised.
             batch.x_noisy.push(if j < d { x } else { a * x + b * eps });
         }
@@ -333,7 +337,7 @@ fn batch_loss(
     let m = &config.model;
     let (b, h, d, k) = (host.len, m.horizon, m.state_dim, m.max_objects);
     let x = Tensor::<3>::from_data(TensorData::new(host.x_noisy.clone(), [b, h, d]), device);
-    let noise = Tensor::<3>::from_data(TensorData::new(host.noise.clone(), [b, h, d]), device);
+    let target = Tensor::<3>::from_data(TensorData::new(host.target.clone(), [b, h, d]), device);
     let cond = Conditioning {
         language: Tensor::<2>::from_data(
             TensorData::new(host.language.clone(), [b, m.language_dim]),
@@ -352,7 +356,7 @@ fn batch_loss(
     let predicted = model.forward(x, t, &cond);
     let w = Tensor::<3>::from_data(TensorData::new(weight.to_vec(), [1, h, d]), device);
     let count = (b * (h - 1) * d) as f32;
-    let diff = predicted - noise;
+    let diff = predicted - target;
     (diff.clone() * diff * w).sum().div_scalar(count)
 }
 

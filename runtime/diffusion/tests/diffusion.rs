@@ -163,6 +163,7 @@ fn alpha_bar_decreases_monotonically() {
             steps: 100,
             schedule,
             ddim_steps: 25,
+            prediction: drom_diffusion::Prediction::V,
         };
         let s = NoiseSchedule::new(&config);
         assert_eq!(s.alphas_cumprod.len(), 100);
@@ -185,7 +186,7 @@ fn training_overfits_four_trajectories() {
     // The cosine schedule: MPD's exponential one spends most steps at tiny noise, where
     // ε is hard to predict, so its loss plateaus higher (while x̂₀ is still accurate).
     config.diffusion.schedule = ScheduleKind::Cosine { s: 0.008 };
-    config.train.epochs = 700;
+    config.train.epochs = 1500;
     config.train.learning_rate = 2e-3;
     config.train.lr_schedule = LrSchedule::Constant;
     let options = TrainOptions {
@@ -201,6 +202,27 @@ fn training_overfits_four_trajectories() {
         last * 10.0 < first,
         "loss fell only from {first:.4} to {last:.4}"
     );
+    // A low loss is not enough: DDIM from pure noise must land where the data goes. With
+    // v-prediction every candidate ends within 3.5 cm of the goal here; an ε-model trained
+    // the same way misses by up to 17 cm (its errors grow by 1/√ᾱ at the noisy end).
+    let model = DiffusionModel::new(outcome.model, manifest_for(&set, &config), device());
+    let objects = [ObjectPose {
+        position: [0.4, -0.1, 0.02],
+        yaw_rad: 0.0,
+    }];
+    for candidate in model
+        .sample("reach", &embedding(1), &objects, &start(), 4, 3)
+        .unwrap()
+    {
+        let goal = candidate.last().unwrap().0;
+        let error =
+            ((goal[0] - 0.4).powi(2) + (goal[1] + 0.1).powi(2) + (goal[2] - 0.07).powi(2)).sqrt();
+        assert!(
+            error < 0.05,
+            "goal {:?} is {error:.3} m from the data's",
+            &goal[..3]
+        );
+    }
 }
 
 #[test]
