@@ -65,6 +65,19 @@ pub struct EvalLanguageArgs {
     png: Option<PathBuf>,
 }
 
+impl RouterArgs {
+    pub(crate) fn options(&self) -> ConformalOptions {
+        ConformalOptions {
+            alpha: self.alpha,
+            seed: self.seed,
+            leave_one_out: self.leave_one_out,
+            calibration_fraction: self.calibration_fraction,
+            n_clusters: self.clusters,
+            ..ConformalOptions::default()
+        }
+    }
+}
+
 pub(crate) struct Language {
     pub(crate) skills: SkillSet,
     pub(crate) encoder: Encoder,
@@ -80,15 +93,7 @@ pub(crate) fn prepare(cli: &Cli, args: &RouterArgs) -> anyhow::Result<Language> 
     let home = drom_home();
     let device = burn::prelude::Device::flex();
     let encoder = Encoder::load(&default_model_dir(&home), &device)?;
-    let options = ConformalOptions {
-        alpha: args.alpha,
-        seed: args.seed,
-        leave_one_out: args.leave_one_out,
-        calibration_fraction: args.calibration_fraction,
-        n_clusters: args.clusters,
-        ..ConformalOptions::default()
-    };
-    let router = router_for(&loaded.skills.skills, &encoder, &home, &options)?;
+    let router = router_for(&loaded.skills.skills, &encoder, &home, &args.options())?;
     Ok(Language {
         skills: loaded.skills,
         encoder,
@@ -105,35 +110,51 @@ pub(crate) struct Classified {
 
 impl Language {
     pub(crate) fn classify(&self, text: &str) -> anyhow::Result<Classified> {
-        let embedding = self
-            .encoder
-            .encode(&[text])?
-            .into_iter()
-            .next()
-            .ok_or_else(|| anyhow!("no embedding"))?;
-        let routing = self.router.route(&embedding);
-        let mut args = BTreeMap::new();
-        if let Decision::Skill { skill } = &routing.decision
-            && let Some(skill) = self.skills.get(skill)
-        {
-            for slot in skill
-                .spec
-                .objects
-                .iter()
-                .filter(|o| o.role == SlotRole::Parameter)
-            {
-                // A parameter called `target` is where the held object goes ("on the blue one").
-                args.insert(
-                    slot.name.clone(),
-                    extract_argument(text, &self.objects, slot.name == "target"),
-                );
-            }
-        }
-        Ok(Classified { routing, args })
+        classify_with(
+            &self.skills,
+            &self.encoder,
+            &self.router,
+            &self.objects,
+            text,
+        )
     }
 }
 
-fn args_json(args: &BTreeMap<String, Argument>) -> serde_json::Value {
+/// Routes `text` and extracts the routed skill's arguments from the scene's `objects`.
+pub(crate) fn classify_with(
+    skills: &SkillSet,
+    encoder: &Encoder,
+    router: &Router,
+    objects: &[String],
+    text: &str,
+) -> anyhow::Result<Classified> {
+    let embedding = encoder
+        .encode(&[text])?
+        .into_iter()
+        .next()
+        .ok_or_else(|| anyhow!("no embedding"))?;
+    let routing = router.route(&embedding);
+    let mut args = BTreeMap::new();
+    if let Decision::Skill { skill } = &routing.decision
+        && let Some(skill) = skills.get(skill)
+    {
+        for slot in skill
+            .spec
+            .objects
+            .iter()
+            .filter(|o| o.role == SlotRole::Parameter)
+        {
+            // A parameter called `target` is where the held object goes ("on the blue one").
+            args.insert(
+                slot.name.clone(),
+                extract_argument(text, objects, slot.name == "target"),
+            );
+        }
+    }
+    Ok(Classified { routing, args })
+}
+
+pub(crate) fn args_json(args: &BTreeMap<String, Argument>) -> serde_json::Value {
     json!(
         args.iter()
             .map(|(k, v)| (k.clone(), json!(v)))

@@ -12,6 +12,7 @@
 //! drom run SCRIPT.rhai         check a task script, then run it (dry run)
 //! drom plan "<request>"        LLM plan compiled to scripts/plans/<slug>.rhai
 //! drom ask "<request>"         route, plan if needed, show the script, run it
+//! drom dev                     a live session: edit skills and scripts, see the change
 //! drom eval planner --data F   plan accuracy per task, refusals, latency
 //! drom eval system --data F    router + planner end to end
 //! drom eval sim                each simulated skill alone in MuJoCo: success and failure causes
@@ -20,6 +21,7 @@
 //! Every command takes `--skills DIR` and `--robots DIR` and honours `DROM_HOME`.
 
 mod augment;
+mod dev;
 mod diffusion;
 mod heatmap;
 mod language;
@@ -74,6 +76,8 @@ enum Command {
     Plan(tasks::PlanArgs),
     /// Route a request (one skill, or the planner), show the script and run it.
     Ask(tasks::AskArgs),
+    /// A live session: requests answered while skills, scripts and robots reload on save.
+    Dev(dev::DevArgs),
     /// Evaluate a part of the system on a labelled file.
     #[command(subcommand)]
     Eval(Eval),
@@ -116,6 +120,7 @@ fn main() -> ExitCode {
         Command::Run(args) => tasks::run(&cli, args),
         Command::Plan(args) => tasks::plan(&cli, args),
         Command::Ask(args) => tasks::ask(&cli, args),
+        Command::Dev(args) => dev::run(&cli, args),
         Command::Eval(Eval::Planner(args)) => tasks::eval_planner(&cli, args),
         Command::Eval(Eval::System(args)) => tasks::eval_system(&cli, args),
         Command::Eval(Eval::Sim(args)) => sim::eval_sim(&cli, args),

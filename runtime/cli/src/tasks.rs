@@ -3,7 +3,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
@@ -20,6 +20,7 @@ use drom_planner::prompt::Example;
 use drom_planner::{Decision, Embedded, Guide, OpenAiHttp, Planned, Planner, World};
 use drom_plugin_sdk::Driver;
 use drom_script::{DryRun, ScriptHost, SkillSignature, TrajectorySource};
+use notify::Watcher;
 use serde_json::json;
 
 use crate::Cli;
@@ -40,7 +41,7 @@ pub struct SceneArgs {
     robot: Option<String>,
 }
 
-#[derive(clap::Args)]
+#[derive(clap::Args, Clone)]
 pub struct LlmArgs {
     /// GGUF model of the embedded planner (default: `$DROM_HOME/models/llm/` + the bundled model).
     #[arg(long, env = "DROM_LLM_MODEL")]
@@ -71,6 +72,9 @@ pub struct RunArgs {
     /// Only check the script; run nothing.
     #[arg(long)]
     check: bool,
+    /// Run again every time the script is saved, until interrupted.
+    #[arg(long)]
+    watch: bool,
     #[command(flatten)]
     model: ModelArgs,
 }
@@ -142,7 +146,7 @@ pub struct EvalSystemArgs {
     limit: Option<usize>,
 }
 
-fn load_scene(path: &Path) -> anyhow::Result<SceneFile> {
+pub(crate) fn load_scene(path: &Path) -> anyhow::Result<SceneFile> {
     SceneFile::load(path).map_err(|e| anyhow!("{e}"))
 }
 
@@ -155,18 +159,18 @@ fn signatures(loaded: &Loaded) -> Vec<SkillSignature> {
         .collect()
 }
 
-fn home_pose(loaded: &Loaded) -> Pose {
+pub(crate) fn home_pose(loaded: &Loaded) -> Pose {
     loaded
         .robots
         .get("panda")
         .map_or_else(Pose::identity, |r| r.home)
 }
 
-fn script_host(loaded: &Loaded) -> ScriptHost {
+pub(crate) fn script_host(loaded: &Loaded) -> ScriptHost {
     ScriptHost::new(signatures(loaded), home_pose(loaded))
 }
 
-fn world(loaded: &Loaded, scene: &SceneFile) -> World {
+pub(crate) fn world(loaded: &Loaded, scene: &SceneFile) -> World {
     let specs: Vec<_> = loaded
         .skills
         .skills
@@ -176,7 +180,7 @@ fn world(loaded: &Loaded, scene: &SceneFile) -> World {
     World::new(&specs, scene)
 }
 
-fn planner(args: &LlmArgs) -> anyhow::Result<Planner> {
+pub(crate) fn planner(args: &LlmArgs) -> anyhow::Result<Planner> {
     let backend: Box<dyn drom_planner::Backend> = match &args.llm_url {
         Some(url) => Box::new(OpenAiHttp {
             base_url: url.clone(),
@@ -208,8 +212,8 @@ fn planner(args: &LlmArgs) -> anyhow::Result<Planner> {
 /// queries is above the `1 − alpha` conformal quantile of the skills' own calibration
 /// scores: at least that share of in-scope utterances would pass.
 pub(crate) struct LanguageGuide {
-    encoder: Encoder,
-    router: Router,
+    encoder: Arc<Encoder>,
+    pub(crate) router: Router,
     scope_threshold: f64,
     cache: Mutex<BTreeMap<String, Vec<f32>>>,
 }
@@ -218,7 +222,7 @@ pub(crate) struct LanguageGuide {
 const SCOPE_ALPHA: f64 = 0.02;
 
 impl LanguageGuide {
-    fn new(encoder: Encoder, router: Router) -> LanguageGuide {
+    pub(crate) fn new(encoder: Arc<Encoder>, router: Router) -> LanguageGuide {
         let pooled: Vec<f64> = router
             .skills
             .iter()
@@ -242,7 +246,7 @@ impl LanguageGuide {
             &home,
             &ConformalOptions::default(),
         )?;
-        Ok(LanguageGuide::new(encoder, router))
+        Ok(LanguageGuide::new(Arc::new(encoder), router))
     }
 
     /// Embeddings of the request and of every example query, cached: the scope check and
@@ -318,14 +322,14 @@ impl Guide for LanguageGuide {
     }
 }
 
-fn now_utc() -> String {
+pub(crate) fn now_utc() -> String {
     chrono::Utc::now()
         .format("%Y-%m-%d %H:%M:%S UTC")
         .to_string()
 }
 
 /// The script for a planner result, or `None` for a refusal.
-fn script_of(planned: &Planned, request: &str) -> Option<String> {
+pub(crate) fn script_of(planned: &Planned, request: &str) -> Option<String> {
     let Decision::Plan(plan) = &planned.decision else {
         return None;
     };
@@ -650,6 +654,50 @@ fn check_and_run(
 }
 
 pub fn run(cli: &Cli, args: &RunArgs) -> anyhow::Result<ExitCode> {
+    if !args.watch {
+        return run_once(cli, args);
+    }
+    let (tx, rx) = std::sync::mpsc::channel();
+    let mut watcher = notify::recommended_watcher(tx).context("cannot start watching files")?;
+    // Editors often save by writing a new file and renaming it: watch the folder.
+    let folder = match args.script.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    watcher
+        .watch(&folder, notify::RecursiveMode::NonRecursive)
+        .with_context(|| format!("cannot watch {}", folder.display()))?;
+    let name = args.script.file_name().map(ToOwned::to_owned);
+    loop {
+        if let Err(error) = run_once(cli, args) {
+            eprintln!("error: {error:#}");
+        }
+        if !cli.json {
+            eprintln!(
+                "watching {} for changes (Ctrl-C to stop)",
+                args.script.display()
+            );
+        }
+        loop {
+            let event: notify::Event = match rx.recv() {
+                Ok(Ok(event)) => event,
+                Ok(Err(error)) => bail!("watching {}: {error}", folder.display()),
+                Err(_) => return Ok(ExitCode::FAILURE),
+            };
+            let ours = event
+                .paths
+                .iter()
+                .any(|p| p.file_name().map(ToOwned::to_owned) == name);
+            if ours && !matches!(event.kind, notify::EventKind::Access(_)) {
+                break;
+            }
+        }
+        // One rerun per burst of saves.
+        while rx.recv_timeout(Duration::from_millis(200)).is_ok() {}
+    }
+}
+
+fn run_once(cli: &Cli, args: &RunArgs) -> anyhow::Result<ExitCode> {
     let loaded = load(cli)?;
     if !cli.json {
         print_errors(&loaded);
@@ -738,7 +786,7 @@ fn plan_and_run(
     language: crate::language::Language,
 ) -> anyhow::Result<ExitCode> {
     let planner = planner(&args.llm)?;
-    let guide = LanguageGuide::new(language.encoder, language.router);
+    let guide = LanguageGuide::new(Arc::new(language.encoder), language.router);
     let planned = planner.plan(&args.request, world, Some(&guide))?;
     match script_of(&planned, &args.request) {
         Some(script) => save_and_run(cli, args, loaded, scene, &script),

@@ -1,0 +1,371 @@
+//! `drom dev` driven like a program would: requests on stdin, JSON lines back, files
+//! written to its skills and scripts folders while it runs.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // Test code: a failure should stop the test.
+
+use std::io::{BufRead, BufReader, Write};
+use std::path::{Path, PathBuf};
+use std::process::{Child, ChildStdin, Command, Stdio};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, channel};
+use std::time::{Duration, Instant};
+
+use serde_json::Value;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+struct Session {
+    child: Child,
+    stdin: Option<ChildStdin>,
+    lines: Receiver<Value>,
+}
+
+impl Session {
+    fn start(home: &Path, skills: &Path, scripts: &Path) -> Session {
+        let user_home = PathBuf::from(std::env::var_os("HOME").unwrap_or_default());
+        let mut command = Command::new(env!("CARGO_BIN_EXE_drom"));
+        command
+            .arg("--skills")
+            .arg(skills)
+            .arg("--robots")
+            .arg(root().join("robots"))
+            .arg("--json")
+            .arg("dev")
+            .arg("--scene")
+            .arg(root().join("scenes/lab.yaml"))
+            .arg("--scripts")
+            .arg(scripts)
+            .arg("--debounce-ms")
+            .arg("300")
+            .env("DROM_HOME", home)
+            .stdin(Stdio::piped())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::inherit());
+        if std::env::var_os("DROM_MINILM_DIR").is_none() {
+            command.env(
+                "DROM_MINILM_DIR",
+                user_home.join(".cache/drom/models/all-MiniLM-L6-v2"),
+            );
+        }
+        if std::env::var_os("DROM_LLM_MODEL").is_none() {
+            command.env(
+                "DROM_LLM_MODEL",
+                user_home.join(".cache/drom/models/llm/gemma-3-270m-q4_k_m.gguf"),
+            );
+        }
+        let mut child = command.spawn().unwrap();
+        let stdout = child.stdout.take().unwrap();
+        let (tx, rx) = channel();
+        std::thread::spawn(move || {
+            for line in BufReader::new(stdout).lines() {
+                let Ok(line) = line else { break };
+                let value: Value = serde_json::from_str(&line)
+                    .unwrap_or_else(|e| panic!("not a JSON line: {line}: {e}"));
+                if tx.send(value).is_err() {
+                    break;
+                }
+            }
+        });
+        let stdin = child.stdin.take();
+        Session {
+            child,
+            stdin,
+            lines: rx,
+        }
+    }
+
+    /// The next line that satisfies `wanted`, skipping others; panics after `within`.
+    fn next(&self, within: Duration, what: &str, wanted: impl Fn(&Value) -> bool) -> Value {
+        let deadline = Instant::now() + within;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.lines.recv_timeout(left) {
+                Ok(value) if wanted(&value) => return value,
+                Ok(_) => {}
+                Err(RecvTimeoutError::Timeout) => panic!("no {what} within {within:?}"),
+                Err(RecvTimeoutError::Disconnected) => panic!("the session ended before {what}"),
+            }
+        }
+    }
+
+    /// Every line that arrives within `quiet`.
+    fn drain(&self, quiet: Duration) -> Vec<Value> {
+        let mut out = Vec::new();
+        while let Ok(value) = self.lines.recv_timeout(quiet) {
+            out.push(value);
+        }
+        out
+    }
+
+    fn send(&mut self, line: &str) {
+        let stdin = self.stdin.as_mut().unwrap();
+        writeln!(stdin, "{line}").unwrap();
+        stdin.flush().unwrap();
+    }
+
+    /// Sends a request or command and returns its answer (events in between are skipped).
+    fn ask(&mut self, line: &str) -> Value {
+        self.send(line);
+        self.next(Duration::from_secs(60), line, |v| v.get("event").is_none())
+    }
+
+    fn reload(&self) -> Value {
+        self.next(Duration::from_secs(60), "a reload event", |v| {
+            v["event"] == "reload"
+        })
+    }
+}
+
+impl Drop for Session {
+    fn drop(&mut self) {
+        drop(self.stdin.take());
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while Instant::now() < deadline {
+            if let Ok(Some(_)) = self.child.try_wait() {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let _ = self.child.kill();
+    }
+}
+
+fn skill_ids(answer: &Value) -> Vec<String> {
+    answer["skills"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s["id"].as_str().unwrap().to_string())
+        .collect()
+}
+
+/// A skill the bundled set does not have: close_drawer's demos, its own words.
+fn write_wave_skill(skills: &Path) -> PathBuf {
+    let folder = skills.join("wave_hello");
+    copy_dir(&root().join("skills/close_drawer"), &folder);
+    let yaml = std::fs::read_to_string(folder.join("skill.yaml"))
+        .unwrap()
+        .replace("id: close_drawer", "id: wave_hello")
+        .replace(
+            "description: Push the open drawer fully closed.",
+            "description: Wave the gripper to greet a visitor.",
+        )
+        .replace("query: \"Close the drawer\"", "query: \"Wave hello\"")
+        .replace("action: close_drawer", "action: wave_hello")
+        .replace("simple: close_drawer", "simple: wave_hello");
+    std::fs::write(folder.join("skill.yaml"), yaml).unwrap();
+    std::fs::write(
+        folder.join("utterances.txt"),
+        "wave hello\nwave to the visitor\ngive a friendly wave\nwave goodbye to the guests\n\
+         say hi with a wave\ngreet the visitor with a wave\nwave at me\nwave your hand\n\
+         do a little wave\nwave to greet everyone\n",
+    )
+    .unwrap();
+    folder
+}
+
+#[test]
+fn a_session_reloads_skills_and_scripts_without_a_restart() {
+    let dir = tempfile::tempdir().unwrap();
+    let skills = dir.path().join("skills");
+    for id in [
+        "pick_cube",
+        "stack_cube",
+        "grab_handle",
+        "open_drawer",
+        "close_drawer",
+        "place_in_drawer",
+    ] {
+        copy_dir(&root().join("skills").join(id), &skills.join(id));
+    }
+    let scripts = dir.path().join("scripts");
+    std::fs::create_dir_all(&scripts).unwrap();
+    let mut session = Session::start(&dir.path().join("home"), &skills, &scripts);
+    let ready = session.next(Duration::from_secs(120), "ready", |v| v["event"] == "ready");
+    assert_eq!(ready["skills"], 6, "{ready}");
+
+    // Routed to the skill or planned (the six skills' thresholds decide): one pick either way.
+    let before = session.ask("pick up the red cube");
+    assert_eq!(before["ok"], true, "{before}");
+    assert!(
+        before["script"]
+            .as_str()
+            .unwrap()
+            .contains("pick_cube(\"red\");"),
+        "{before}"
+    );
+
+    // A new folder becomes routable and plannable.
+    let folder = write_wave_skill(&skills);
+    let event = session.reload();
+    assert_eq!(event["added"], serde_json::json!(["wave_hello"]), "{event}");
+    assert!(
+        event["augmented"]
+            .as_array()
+            .unwrap()
+            .contains(&"wave_hello".into()),
+        "{event}"
+    );
+    assert_eq!(event["version"], 2);
+    let listed = session.ask(":skills");
+    let wave = listed["skills"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["id"] == "wave_hello")
+        .unwrap_or_else(|| panic!("{listed}"))
+        .clone();
+    assert_eq!(
+        (&wave["routable"], &wave["plannable"]),
+        (&true.into(), &true.into())
+    );
+    let routed = session.ask("please wave hello to our visitor");
+    assert_eq!(routed["skill"], "wave_hello", "{routed}");
+    assert!(
+        routed["script"].as_str().unwrap().contains("wave_hello()"),
+        "{routed}"
+    );
+
+    // A broken skill.yaml is reported with its file; the last good version keeps serving.
+    let yaml_path = folder.join("skill.yaml");
+    let good = std::fs::read_to_string(&yaml_path).unwrap();
+    std::fs::write(
+        &yaml_path,
+        good.replace("robot: panda", "robot: panda\nspeed: fast"),
+    )
+    .unwrap();
+    let event = session.reload();
+    let errors = event["errors"].to_string();
+    assert!(
+        errors.contains("skill.yaml") && errors.contains("speed"),
+        "{event}"
+    );
+    assert!(event["kept"].get("wave_hello").is_some(), "{event}");
+    let still = session.ask("please wave hello to our visitor");
+    assert_eq!(still["skill"], "wave_hello", "{still}");
+
+    // Fixed: it reloads without a restart.
+    std::fs::write(&yaml_path, &good).unwrap();
+    let event = session.reload();
+    assert!(event["errors"].as_array().unwrap().is_empty(), "{event}");
+    assert!(event["kept"].as_object().unwrap().is_empty(), "{event}");
+
+    // Ten saves within 100 ms are one rebuild.
+    let utterances = skills.join("pick_cube/utterances.txt");
+    let original = std::fs::read_to_string(&utterances).unwrap();
+    let started = Instant::now();
+    for i in 0..10 {
+        std::fs::write(&utterances, format!("{original}grab cube number {i}\n")).unwrap();
+    }
+    assert!(started.elapsed() < Duration::from_millis(100));
+    let event = session.reload();
+    assert_eq!(
+        event["changed"],
+        serde_json::json!(["pick_cube"]),
+        "{event}"
+    );
+    let later = session.drain(Duration::from_secs(2));
+    assert!(
+        later.iter().all(|v| v["event"] != "reload"),
+        "a second rebuild after one burst: {later:?}"
+    );
+
+    // A removed folder leaves routing and planning.
+    std::fs::remove_dir_all(&folder).unwrap();
+    let event = session.reload();
+    assert_eq!(
+        event["removed"],
+        serde_json::json!(["wave_hello"]),
+        "{event}"
+    );
+    let listed = session.ask(":skills");
+    assert!(
+        !skill_ids(&listed).contains(&"wave_hello".to_string()),
+        "{listed}"
+    );
+    let after = session.ask("please wave hello to our visitor");
+    assert_ne!(after["skill"], "wave_hello", "{after}");
+
+    // A script edited on disk is checked and rerun.
+    let script = scripts.join("tidy.rhai");
+    std::fs::write(&script, "grab_handle();\nopen_drawer();\n").unwrap();
+    let event = session.next(Duration::from_secs(30), "a script event", |v| {
+        v["event"] == "script"
+    });
+    assert_eq!(event["ok"], true, "{event}");
+    assert_eq!(event["calls"].as_array().unwrap().len(), 2, "{event}");
+    std::fs::write(&script, "grab_handle();\nwave_hello();\n").unwrap();
+    let event = session.next(Duration::from_secs(30), "a script event", |v| {
+        v["event"] == "script"
+    });
+    assert_eq!(event["ok"], false, "{event}");
+    assert!(
+        event["error"].as_str().unwrap().contains("wave_hello"),
+        "{event}"
+    );
+    assert_eq!(event["lines"], serde_json::json!([2]), "{event}");
+}
+
+#[test]
+fn run_watch_reruns_a_script_on_save() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("watched.rhai");
+    std::fs::write(&script, "grab_handle();\nopen_drawer();\n").unwrap();
+    let mut child = Command::new(env!("CARGO_BIN_EXE_drom"))
+        .arg("--skills")
+        .arg(root().join("skills"))
+        .arg("--robots")
+        .arg(root().join("robots"))
+        .arg("--json")
+        .arg("run")
+        .arg("--watch")
+        .arg(&script)
+        .arg("--scene")
+        .arg(root().join("scenes/lab.yaml"))
+        .env("DROM_HOME", dir.path().join("home"))
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let stdout = child.stdout.take().unwrap();
+    let (tx, rx) = channel();
+    std::thread::spawn(move || {
+        for line in BufReader::new(stdout).lines().map_while(Result::ok) {
+            if tx
+                .send(serde_json::from_str::<Value>(&line).unwrap())
+                .is_err()
+            {
+                break;
+            }
+        }
+    });
+    let first = rx.recv_timeout(Duration::from_secs(60)).unwrap();
+    assert_eq!(first["calls"].as_array().unwrap().len(), 2, "{first}");
+    // Let the watcher settle before the edit.
+    std::thread::sleep(Duration::from_millis(300));
+    std::fs::write(
+        &script,
+        "grab_handle();\nopen_drawer();\npick_cube(\"red\");\n",
+    )
+    .unwrap();
+    let second = rx.recv_timeout(Duration::from_secs(60));
+    let _ = child.kill();
+    let _ = child.wait();
+    let second = second.expect("no rerun after the save");
+    assert_eq!(second["ok"], true, "{second}");
+    assert_eq!(second["calls"].as_array().unwrap().len(), 3, "{second}");
+}
