@@ -162,12 +162,13 @@ demo() {
         echo "\$ drom classify \"$request\""
         "$drom" classify "$request" --top 3
     done
-    # The diffusion model: trained once (a short CPU budget; see README for longer runs),
-    # then reused. DROM_DEMO_TRAIN sets the budget.
+    # The diffusion model: trained once, then reused. 45 minutes on 2 CPU cores is the
+    # shortest budget measured to give feasible trajectories (10 minutes gives none);
+    # DROM_DEMO_TRAIN sets it.
     local model="$DROM_HOME/models/diffusion/default"
     if [ ! -f "$model/manifest.json" ]; then
-        say "training the diffusion model (${DROM_DEMO_TRAIN:-10m} budget; cached in $model)"
-        "$drom" train --time-budget "${DROM_DEMO_TRAIN:-10m}"
+        say "training the diffusion model (${DROM_DEMO_TRAIN:-45m} budget; cached in $model)"
+        "$drom" train --time-budget "${DROM_DEMO_TRAIN:-45m}"
     else
         say "using the trained diffusion model in $model"
     fi
