@@ -179,37 +179,72 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
     let debounce = Duration::from_millis(args.debounce_ms);
     let watcher_task = tokio::spawn(changes(session.clone(), events_rx, reload_rx, debounce));
 
+    // At a terminal, rustyline gives line editing and a history kept across sessions; a
+    // pipe is read line by line.
     let interactive = std::io::stdin().is_terminal() && !cli.json;
-    let mut lines = tokio::io::BufReader::new(tokio::io::stdin()).lines();
-    loop {
-        if interactive {
-            print!("drom> ");
-            let _ = std::io::stdout().flush();
-        }
-        let Some(line) = lines.next_line().await? else {
-            break;
-        };
+    let (lines_tx, mut lines) = mpsc::unbounded_channel::<String>();
+    // The prompt comes back once the answer is printed.
+    let (answered_tx, answered_rx) = std::sync::mpsc::channel::<()>();
+    if interactive {
+        let history = home.join("dev_history.txt");
+        std::thread::spawn(move || read_terminal(&lines_tx, &answered_rx, &history));
+    } else {
+        tokio::spawn(async move {
+            let mut stdin = tokio::io::BufReader::new(tokio::io::stdin()).lines();
+            while let Ok(Some(line)) = stdin.next_line().await {
+                if lines_tx.send(line).is_err() {
+                    break;
+                }
+            }
+        });
+    }
+    while let Some(line) = lines.recv().await {
         let line = line.trim().to_string();
-        if line.is_empty() {
-            continue;
-        }
         if matches!(line.as_str(), ":quit" | ":q" | ":exit") {
             break;
         }
         if line == ":reload" {
             // Answered by the rebuild's own event.
             let _ = reload_tx.send("command");
-            continue;
+        } else if !line.is_empty() {
+            let worker = session.clone();
+            let answer = tokio::task::spawn_blocking(move || worker.answer(&line)).await?;
+            session.emit(&answer, || render(&answer));
         }
-        let worker = session.clone();
-        let answer = tokio::task::spawn_blocking(move || worker.answer(&line)).await?;
-        session.emit(&answer, || render(&answer));
+        let _ = answered_tx.send(());
     }
     drop(events_tx);
     drop(reload_tx);
     // A rebuild under way finishes (its event is printed) before the session ends.
     let _ = watcher_task.await;
     Ok(ExitCode::SUCCESS)
+}
+
+/// Reads lines at a terminal with editing and history until end of input or Ctrl-D.
+fn read_terminal(
+    lines: &mpsc::UnboundedSender<String>,
+    answered: &std::sync::mpsc::Receiver<()>,
+    history: &Path,
+) {
+    let Ok(mut editor) = rustyline::DefaultEditor::new() else {
+        return;
+    };
+    let _ = editor.load_history(history);
+    loop {
+        match editor.readline("drom> ") {
+            Ok(line) => {
+                let _ = editor.add_history_entry(line.as_str());
+                let _ = editor.save_history(history);
+                let quit = matches!(line.trim(), ":quit" | ":q" | ":exit");
+                if lines.send(line).is_err() || quit || answered.recv().is_err() {
+                    return;
+                }
+            }
+            // Ctrl-C clears the line, as in a shell; Ctrl-D ends the session.
+            Err(rustyline::error::ReadlineError::Interrupted) => {}
+            Err(_) => return,
+        }
+    }
 }
 
 fn watched(session: &Session) -> Vec<String> {

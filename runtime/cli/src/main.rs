@@ -134,3 +134,15 @@ fn main() -> ExitCode {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use clap::CommandFactory;
+
+    /// Clap checks flag names only when a command is parsed: two flattened `--seed`s in one
+    /// subcommand made `drom eval tasks` unusable without this.
+    #[test]
+    fn every_subcommand_has_unique_flags() {
+        super::Cli::command().debug_assert();
+    }
+}

@@ -1175,9 +1175,9 @@ pub struct EvalTasksArgs {
     /// The simulated robot.
     #[arg(long, default_value = "panda")]
     robot: String,
-    /// Seed of the cube placements.
+    /// Seed of the cube placements (`--seed` is the router's calibration split).
     #[arg(long, default_value_t = 0)]
-    seed: u64,
+    placement_seed: u64,
     /// Only the first N matching lines.
     #[arg(long)]
     limit: Option<usize>,
@@ -1265,7 +1265,11 @@ pub fn eval_tasks(cli: &Cli, args: &EvalTasksArgs) -> anyhow::Result<ExitCode> {
     };
     for (index, case) in cases.iter().enumerate() {
         let mut scene = case.scene.clone();
-        scatter_cubes(&mut scene, &loaded, args.seed * 1_000_003 + index as u64);
+        scatter_cubes(
+            &mut scene,
+            &loaded,
+            args.placement_seed * 1_000_003 + index as u64,
+        );
         let world = world(&loaded, &scene);
         let classified = language.classify(&case.text)?;
         let script = match &classified.routing.decision {
