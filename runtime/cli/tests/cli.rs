@@ -1,12 +1,12 @@
 //! The `drom` binary as a user runs it.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)] // Test code: a failure should stop the test.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+use common::{copy_dir, root, use_installed_models};
 
 /// `drom --skills SKILLS --robots <bundled>` with its own `DROM_HOME` and the model folder
 /// the README's set-up installs (the language commands need it).
@@ -18,20 +18,7 @@ fn command(home: &Path, skills: &Path) -> Command {
         .arg("--robots")
         .arg(root().join("robots"))
         .env("DROM_HOME", home);
-    if std::env::var_os("DROM_MINILM_DIR").is_none() {
-        let user_home = PathBuf::from(std::env::var_os("HOME").unwrap_or_default());
-        command.env(
-            "DROM_MINILM_DIR",
-            user_home.join(".cache/drom/models/all-MiniLM-L6-v2"),
-        );
-    }
-    if std::env::var_os("DROM_LLM_MODEL").is_none() {
-        let user_home = PathBuf::from(std::env::var_os("HOME").unwrap_or_default());
-        command.env(
-            "DROM_LLM_MODEL",
-            user_home.join(".cache/drom/models/llm/gemma-3-270m-q4_k_m.gguf"),
-        );
-    }
+    use_installed_models(&mut command);
     command
 }
 
@@ -243,19 +230,6 @@ fn two_skills(dir: &Path) -> PathBuf {
         copy_dir(&root().join("skills").join(id), &skills.join(id));
     }
     skills
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
 }
 
 #[test]

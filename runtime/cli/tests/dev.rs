@@ -10,22 +10,9 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
-}
+mod common;
 
-fn copy_dir(from: &Path, to: &Path) {
-    std::fs::create_dir_all(to).unwrap();
-    for entry in std::fs::read_dir(from).unwrap() {
-        let entry = entry.unwrap();
-        let target = to.join(entry.file_name());
-        if entry.file_type().unwrap().is_dir() {
-            copy_dir(&entry.path(), &target);
-        } else {
-            std::fs::copy(entry.path(), target).unwrap();
-        }
-    }
-}
+use common::{copy_dir, root, use_installed_models};
 
 struct Session {
     child: Child,
@@ -35,7 +22,6 @@ struct Session {
 
 impl Session {
     fn start(home: &Path, skills: &Path, scripts: &Path) -> Session {
-        let user_home = PathBuf::from(std::env::var_os("HOME").unwrap_or_default());
         let mut command = Command::new(env!("CARGO_BIN_EXE_drom"));
         command
             .arg("--skills")
@@ -54,18 +40,7 @@ impl Session {
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
             .stderr(Stdio::inherit());
-        if std::env::var_os("DROM_MINILM_DIR").is_none() {
-            command.env(
-                "DROM_MINILM_DIR",
-                user_home.join(".cache/drom/models/all-MiniLM-L6-v2"),
-            );
-        }
-        if std::env::var_os("DROM_LLM_MODEL").is_none() {
-            command.env(
-                "DROM_LLM_MODEL",
-                user_home.join(".cache/drom/models/llm/gemma-3-270m-q4_k_m.gguf"),
-            );
-        }
+        use_installed_models(&mut command);
         let mut child = command.spawn().unwrap();
         let stdout = child.stdout.take().unwrap();
         let (tx, rx) = channel();

@@ -1,0 +1,40 @@
+//! Helpers shared by the CLI's test binaries.
+#![allow(dead_code, clippy::unwrap_used)] // Each test binary uses a subset.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+pub fn copy_dir(from: &Path, to: &Path) {
+    std::fs::create_dir_all(to).unwrap();
+    for entry in std::fs::read_dir(from).unwrap() {
+        let entry = entry.unwrap();
+        let target = to.join(entry.file_name());
+        if entry.file_type().unwrap().is_dir() {
+            copy_dir(&entry.path(), &target);
+        } else {
+            std::fs::copy(entry.path(), target).unwrap();
+        }
+    }
+}
+
+/// Points a command with its own `DROM_HOME` at the models the README's set-up installs
+/// (unless the environment already names them).
+pub fn use_installed_models(command: &mut Command) {
+    let user_home = PathBuf::from(std::env::var_os("HOME").unwrap_or_default());
+    if std::env::var_os("DROM_MINILM_DIR").is_none() {
+        command.env(
+            "DROM_MINILM_DIR",
+            user_home.join(".cache/drom/models/all-MiniLM-L6-v2"),
+        );
+    }
+    if std::env::var_os("DROM_LLM_MODEL").is_none() {
+        command.env(
+            "DROM_LLM_MODEL",
+            user_home.join(".cache/drom/models/llm/gemma-3-270m-q4_k_m.gguf"),
+        );
+    }
+}
