@@ -27,6 +27,10 @@ const RATE_HZ: f64 = 100.0;
 #[serde(deny_unknown_fields)]
 struct DriverConfig {
     robot: String,
+    /// The host names the robot's folder to every plugin; this one needs no files.
+    #[serde(default)]
+    #[allow(dead_code)]
+    robot_folder: Option<String>,
     #[serde(default = "default_joints")]
     joints: usize,
     /// Wall-clock seconds per trajectory second; 0 runs instantly.
@@ -137,6 +141,9 @@ impl Driver for Kinematic {
 struct PerceptionConfig {
     #[serde(default)]
     objects: Vec<ObjectState>,
+    #[serde(default)]
+    #[allow(dead_code)]
+    robot_folder: Option<String>,
 }
 
 /// Perception that sees exactly what its config lists.

@@ -231,3 +231,73 @@ fn a_frame_renders_offscreen() {
     assert!(bytes.len() > 5_000, "{} bytes", bytes.len());
     std::fs::remove_dir_all(dir).unwrap();
 }
+
+/// Fingers closed on a 5 cm cube are measured half open; the executor tells the model the
+/// gripper it commanded, or every skill after a pick would start "open" and be refused.
+#[test]
+fn after_a_pick_the_next_call_starts_with_the_gripper_closed() {
+    use std::sync::{Arc, Mutex};
+
+    use drom_core::Waypoint;
+    use drom_host::executor::{CandidateSource, RobotExecutor};
+    use drom_script::{Executor, SkillCall};
+
+    let mut robot = panda("after_a_pick_the_next_call_starts_with_the_gripper_closed");
+    reset(&mut robot, vec![cube("red", 0.42, 0.0, 0.0)]);
+    let robots = drom_core::robot::load_robots(&root().join("robots"));
+    let skill = drom_core::skill::load_skill(&root().join("skills/pick_cube"), &robots).unwrap();
+    let starts: Arc<Mutex<Vec<Waypoint>>> = Arc::default();
+    let seen = starts.clone();
+    let source: CandidateSource = Box::new(move |call, _scene, start| {
+        seen.lock().unwrap().push(*start);
+        let p = start.pose().position;
+        if call.step > 1 {
+            let rise = (0..=10).map(|k| {
+                Waypoint::from_pose(
+                    &start.pose().translated([0.0, 0.0, 0.002 * k as f64]),
+                    start.gripper(),
+                )
+            });
+            return Ok(vec![rise.collect()]);
+        }
+        let samples = path(
+            [p.x, p.y, p.z],
+            &[
+                ([0.42, 0.0, 0.15], 0.0, -1.0, 2.0),
+                ([0.42, 0.0, 0.025], 0.0, -1.0, 1.5),
+                ([0.42, 0.0, 0.025], 0.0, 1.0, 0.8),
+                ([0.42, 0.0, 0.2], 0.0, 1.0, 1.5),
+            ],
+        );
+        Ok(vec![
+            samples
+                .iter()
+                .map(|s| Waypoint([s[1], s[2], s[3], s[4], s[5], s[6], s[7], s[8]]))
+                .collect(),
+        ])
+    });
+    let mut executor = RobotExecutor::new(robot, vec![skill], source).unwrap();
+    let state = executor.robot_mut().driver.state().unwrap();
+    assert!(state.gripper < -0.9, "starts open: {}", state.gripper);
+    let scene = executor.scene();
+    let call = SkillCall {
+        skill: "pick_cube".to_string(),
+        args: vec!["red".to_string()],
+        line: 1,
+        step: 1,
+    };
+    let picked = executor.execute(&call, &scene).unwrap();
+    assert!(picked.success, "{}", picked.detail);
+    let measured = executor.robot_mut().driver.state().unwrap().gripper;
+    assert!(
+        measured < 0.0,
+        "a cube between the fingers reads as {measured}"
+    );
+    assert_eq!(executor.gripper(), 1.0);
+    executor
+        .execute(&SkillCall { step: 2, ..call }, &scene)
+        .unwrap();
+    let starts = starts.lock().unwrap();
+    assert_eq!(starts[0].gripper(), -1.0);
+    assert_eq!(starts[1].gripper(), 1.0);
+}

@@ -36,6 +36,7 @@ pub mod robot;
 mod scene;
 pub mod semantics;
 pub mod skill;
+mod start;
 mod trajectory;
 mod yaml_lines;
 

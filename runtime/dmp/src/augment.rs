@@ -111,9 +111,8 @@ pub fn augment_skill(
                     .collect();
                 let anchor = match spec.anchor {
                     Frame::Base => Pose::identity(),
-                    Frame::Object(idx) => symmetric_anchor(
-                        &objects[idx],
-                        &demo.recorded_objects[idx],
+                    Frame::Object(idx) => objects[idx].anchor_frame(
+                        demo.recorded_objects[idx].yaw_rad,
                         demo.ranges[idx].symmetry_rad,
                     ),
                 };
@@ -239,21 +238,6 @@ fn draw_object(rng: &mut ChaCha8Rng, range: &PoseRange) -> ObjectPose {
         position,
         yaw_rad: uniform(rng, range.yaw_rad),
     }
-}
-
-/// The anchor frame for an object at `now`: for a symmetric object, the equivalent yaw
-/// nearest the demonstrated one, so a cube turned 80° is grasped as one turned −10°.
-fn symmetric_anchor(now: &ObjectPose, recorded: &ObjectPose, symmetry_rad: Option<f64>) -> Pose {
-    let mut yaw = now.yaw_rad;
-    if let Some(step) = symmetry_rad {
-        let k = ((recorded.yaw_rad - yaw) / step).round();
-        yaw += k * step;
-    }
-    ObjectPose {
-        position: now.position,
-        yaw_rad: yaw,
-    }
-    .to_pose()
 }
 
 fn draw_start(rng: &mut ChaCha8Rng, demo_start: &Pose, settings: &StartSettings) -> Pose {

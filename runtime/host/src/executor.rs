@@ -5,7 +5,7 @@
 
 use std::collections::BTreeMap;
 
-use drom_core::skill::Skill;
+use drom_core::skill::{Skill, StartFrame};
 use drom_core::{ObjectId, ObjectPose, Pose, Scene, SceneObject, Waypoint};
 use drom_plugin_sdk::{Driver, Perception, RobotState};
 use drom_script::{Executor, Outcome, SkillCall, SuccessCheck, Verdict, slot_objects};
@@ -14,6 +14,28 @@ use serde_json::json;
 use crate::robot::Robot;
 use crate::rollout::first_feasible;
 use crate::timing::TimingOptions;
+
+/// A hand this close to a skill's start distribution starts the skill from where it is.
+const APPROACH_TOLERANCE_M: f64 = 0.003;
+const APPROACH_TOLERANCE_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
+/// Approaches that turn the hand more than this go by way of the robot's home pose.
+const VIA_HOME_TURN_RAD: f64 = 45.0 * std::f64::consts::PI / 180.0;
+
+/// What happens before a call asks for candidates.
+enum Approach {
+    /// The hand is inside the skill's start distribution.
+    AsIs,
+    /// The hand was moved into it; what was done.
+    Moved(String),
+    /// The hand holds the object the skill starts at, off the demonstrated grasp: plan
+    /// from `nominal` and carry every waypoint through `grasp_offset` (nominal → actual
+    /// hand pose, in the hand's frame).
+    Regrip {
+        nominal: Pose,
+        grasp_offset: Pose,
+        detail: String,
+    },
+}
 
 /// Candidate trajectories for a call in a scene from a start pose, best first.
 pub type CandidateSource =
@@ -40,6 +62,9 @@ pub struct RobotExecutor {
     source: CandidateSource,
     timing: TimingOptions,
     state: RobotState,
+    /// The gripper as last commanded, −1 open / +1 closed. The driver's measured opening
+    /// cannot stand in for it: fingers closed on a 5 cm cube are still half open.
+    gripper: f64,
     scene: Scene,
     /// Whether the driver is a simulator (success checks and pictures), asked once.
     simulated: bool,
@@ -73,6 +98,12 @@ fn scene_of(robot: &mut Robot) -> Result<Scene, String> {
     })
 }
 
+/// Before anything was commanded, fingers nearer closed than 6 cm of an 8 cm stroke (a
+/// cube or a handle between them) count as closed.
+fn initial_gripper(measured: f64) -> f64 {
+    if measured > -0.5 { 1.0 } else { -1.0 }
+}
+
 fn pose_of(state: &RobotState) -> Pose {
     let t = state.tcp;
     Pose::from_xyz_quat([t[0], t[1], t[2]], [t[3], t[4], t[5], t[6]])
@@ -96,6 +127,7 @@ impl RobotExecutor {
         let state = robot.driver.state().map_err(|e| format!("driver: {e}"))?;
         let simulated = robot.driver.describe().is_ok_and(|d| d.simulated);
         let scene = scene_of(&mut robot)?;
+        let gripper = initial_gripper(state.gripper);
         Ok(RobotExecutor {
             robot,
             skills,
@@ -103,6 +135,7 @@ impl RobotExecutor {
             source,
             timing: TimingOptions::default(),
             state,
+            gripper,
             scene,
             simulated,
             frames: None,
@@ -160,23 +193,153 @@ impl RobotExecutor {
         Ok(())
     }
 
+    /// Brings the hand into the skill's start distribution (where its training
+    /// trajectories begin) when the previous call left it elsewhere: after a pick the hand
+    /// is wherever the cube was, turned with it, and a model conditioned on a start it
+    /// never saw samples motions that jump.
+    fn approach(
+        &mut self,
+        skill: &str,
+        target: Option<Pose>,
+        start_in_anchor: bool,
+    ) -> Result<Approach, String> {
+        let from = pose_of(&self.state);
+        let Some(target) = target else {
+            return Ok(Approach::AsIs);
+        };
+        let (distance_m, angle_rad) = (from.distance_m(&target), from.angle_rad(&target));
+        if distance_m <= APPROACH_TOLERANCE_M && angle_rad <= APPROACH_TOLERANCE_RAD {
+            return Ok(Approach::AsIs);
+        }
+        // A skill that starts at its object with the gripper closed starts holding it (a
+        // handle), and moving there would drag the object. The grasp is rigid, so the
+        // motion planned from the demonstrated grasp, carried through the actual one,
+        // moves the object the same way.
+        if start_in_anchor && self.gripper > 0.0 {
+            return Ok(Approach::Regrip {
+                nominal: target,
+                grasp_offset: target.inverse().compose(&from),
+                detail: format!(
+                    "held {:.1} cm and {:.0}° off the demonstrated grasp, planned from it; ",
+                    distance_m * 1e2,
+                    angle_rad.to_degrees()
+                ),
+            });
+        }
+        // A large turn on the way, tracked in Cartesian space, can leave the arm's elbow
+        // and wrist wherever the turn took them; home is a posture every skill starts well
+        // from.
+        let mut via_home = false;
+        if angle_rad > VIA_HOME_TURN_RAD {
+            let home = self.robot.spec.home;
+            let report = self
+                .move_to(&home)
+                .map_err(|e| format!("going home before `{skill}`: {e}"))?;
+            if !report.collisions.is_empty() {
+                return Err(format!(
+                    "going home before `{skill}`, the arm hit {}",
+                    report.collisions.join(", ")
+                ));
+            }
+            via_home = true;
+        }
+        let report = self
+            .move_to(&target)
+            .map_err(|e| format!("moving to the start of `{skill}`: {e}"))?;
+        if !report.collisions.is_empty() {
+            return Err(format!(
+                "moving to the start of `{skill}`, the arm hit {}",
+                report.collisions.join(", ")
+            ));
+        }
+        Ok(Approach::Moved(format!(
+            "moved {:.1} cm and turned {:.0}° to the skill's start region{}; ",
+            distance_m * 1e2,
+            angle_rad.to_degrees(),
+            if via_home { " by way of home" } else { "" }
+        )))
+    }
+
+    /// A straight Cartesian move from the current pose, gripper unchanged, timed within the
+    /// robot's limits.
+    fn move_to(&mut self, to: &Pose) -> Result<drom_plugin_sdk::ExecutionReport, String> {
+        let from = pose_of(&self.state);
+        let gripper = self.gripper;
+        let n = 32;
+        let waypoints: Vec<Waypoint> = (0..=n)
+            .map(|k| {
+                let s = k as f64 / n as f64;
+                let pose = Pose {
+                    position: from.position + (to.position - from.position) * s,
+                    orientation: from.orientation.slerp(&to.orientation, s),
+                };
+                Waypoint::from_pose(&pose, gripper)
+            })
+            .collect();
+        let (trajectory, _) = first_feasible(
+            &self.robot,
+            [waypoints.as_slice()],
+            &self.state.joints,
+            &self.timing,
+        )?;
+        let report = self
+            .robot
+            .driver
+            .execute(&trajectory, &mut |_| drom_plugin_sdk::Flow::Continue)
+            .map_err(|e| format!("driver: {e}"))?;
+        self.refresh()?;
+        Ok(report)
+    }
+
     fn run_call(&mut self, call: &SkillCall, scene: &Scene) -> Result<Executed, String> {
         let skill = self
             .skills
             .iter()
             .find(|s| s.spec.id.0 == call.skill)
             .ok_or_else(|| format!("no skill `{}`", call.skill))?;
+        let slots = slot_objects(&skill.spec, &call.args, scene)?;
         // The slots' objects by id, for the success check.
         let mut ids: BTreeMap<String, String> = skill
             .spec
             .objects
             .iter()
-            .zip(slot_objects(&skill.spec, &call.args, scene)?)
+            .zip(&slots)
             .map(|(slot, object)| (slot.name.clone(), object.id.0.clone()))
             .collect();
-        let gripper = if self.state.gripper > 0.0 { 1.0 } else { -1.0 };
-        let start = Waypoint::from_pose(&pose_of(&self.state), gripper);
-        let candidates = (self.source)(call, scene, &start)?;
+        let objects: Vec<ObjectPose> = slots.iter().map(|object| object.pose).collect();
+        let start_in_anchor = skill.spec.augmentation.start.frame == StartFrame::Anchor;
+        let target = skill.nearest_start(&objects, &pose_of(&self.state));
+        let approach = self.approach(&call.skill, target, start_in_anchor)?;
+        let (candidates, approach) = match approach {
+            Approach::AsIs => {
+                let start = Waypoint::from_pose(&pose_of(&self.state), self.gripper);
+                ((self.source)(call, scene, &start)?, String::new())
+            }
+            Approach::Moved(detail) => {
+                let start = Waypoint::from_pose(&pose_of(&self.state), self.gripper);
+                ((self.source)(call, scene, &start)?, detail)
+            }
+            Approach::Regrip {
+                nominal,
+                grasp_offset,
+                detail,
+            } => {
+                let start = Waypoint::from_pose(&nominal, self.gripper);
+                let planned = (self.source)(call, scene, &start)?;
+                let carried = planned
+                    .iter()
+                    .map(|candidate| {
+                        candidate
+                            .iter()
+                            .map(|w| {
+                                Waypoint::from_pose(&w.pose().compose(&grasp_offset), w.gripper())
+                            })
+                            .collect()
+                    })
+                    .collect();
+                (carried, detail)
+            }
+        };
         let (trajectory, index) = first_feasible(
             &self.robot,
             candidates.iter().map(Vec::as_slice),
@@ -214,13 +377,17 @@ impl RobotExecutor {
             .driver
             .execute(&trajectory, &mut |_| drom_plugin_sdk::Flow::Continue)
             .map_err(|e| format!("driver: {e}"))?;
-        let mut detail = format!(
+        if let Some(last) = trajectory.samples().last() {
+            self.gripper = if last[8] > 0.0 { 1.0 } else { -1.0 };
+        }
+        let mut detail = approach;
+        detail.push_str(&format!(
             "candidate {} of {}, {:.1} s, tracking error ≤ {:.1} mm",
             index + 1,
             candidates.len(),
             report.duration_s,
             report.max_tracking_error_m * 1e3
-        );
+        ));
         let mut success = true;
         if let (Some(check), Some(before)) = (check, before) {
             let after = self
@@ -228,6 +395,7 @@ impl RobotExecutor {
                 .driver
                 .query(&json!({"snapshot": true}))
                 .map_err(|e| format!("simulator: {e}"))?;
+            tracing::debug!(skill = call.skill, %before, %after, "the simulator around the call");
             let driver = &mut self.robot.driver;
             let mut wait = |seconds: f64| {
                 driver
@@ -296,31 +464,12 @@ impl Executor for RobotExecutor {
     }
 
     fn home(&mut self) -> Result<(), String> {
-        let from = pose_of(&self.state);
-        let to = self.robot.spec.home;
-        let gripper = self.state.gripper.signum();
-        let n = 32;
-        let waypoints: Vec<Waypoint> = (0..=n)
-            .map(|k| {
-                let s = k as f64 / n as f64;
-                let pose = Pose {
-                    position: from.position + (to.position - from.position) * s,
-                    orientation: from.orientation.slerp(&to.orientation, s),
-                };
-                Waypoint::from_pose(&pose, gripper)
-            })
-            .collect();
-        let (trajectory, _) = first_feasible(
-            &self.robot,
-            [waypoints.as_slice()],
-            &self.state.joints,
-            &self.timing,
-        )?;
-        self.robot
-            .driver
-            .execute(&trajectory, &mut |_| drom_plugin_sdk::Flow::Continue)
-            .map_err(|e| format!("driver: {e}"))?;
-        self.refresh()
+        let home = self.robot.spec.home;
+        let report = self.move_to(&home)?;
+        if !report.collisions.is_empty() {
+            tracing::warn!(hit = ?report.collisions, "the arm touched something on its way home");
+        }
+        Ok(())
     }
 
     fn robot_pose(&self) -> Pose {
@@ -328,7 +477,7 @@ impl Executor for RobotExecutor {
     }
 
     fn gripper(&self) -> f64 {
-        self.state.gripper
+        self.gripper
     }
 
     fn scene(&self) -> Scene {

@@ -1,0 +1,147 @@
+//! The executor between skill calls, on the kinematic example driver with the Panda's
+//! URDF: where the hand is when the model is asked for a motion.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+
+mod common;
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use drom_core::robot::{PluginUse, load_robot, load_robots};
+use drom_core::skill::load_skill;
+use drom_core::{Pose, Waypoint};
+use drom_host::executor::RobotExecutor;
+use drom_host::plugin::SearchPath;
+use drom_host::robot::Robot;
+use drom_script::{Executor, SkillCall};
+
+fn root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+}
+
+/// The Panda's description driven by the example plugin, its TCP starting at `tcp`, seeing
+/// a red cube at `cube` (`x, y, z, yaw°`).
+fn panda(tcp: [f64; 7], cube: [f64; 4]) -> Robot {
+    let mut spec = load_robot(&root().join("robots/panda/robot.yaml")).unwrap();
+    let yaml = |v: serde_json::Value| serde_yaml::to_value(v).unwrap();
+    spec.driver = Some(PluginUse {
+        plugin: "example".to_string(),
+        config: yaml(serde_json::json!({"robot": "panda", "tcp": tcp})),
+    });
+    spec.perception = Some(PluginUse {
+        plugin: "example".to_string(),
+        config: yaml(serde_json::json!({
+            "objects": [{"id": "red", "type": "cube", "pose": cube}]
+        })),
+    });
+    Robot::open(&spec, &SearchPath(vec![common::plugin_dir().clone()])).unwrap()
+}
+
+fn skill(id: &str) -> drom_core::skill::Skill {
+    let robots = load_robots(&root().join("robots"));
+    let mut skill = load_skill(&root().join("skills").join(id), &robots).unwrap();
+    // The example driver answers no state questions, so no success check can run on it.
+    skill.folder = root().join("skills").join("no success check here");
+    skill
+}
+
+/// A source that remembers the start it was given and answers with a 2 cm rise from it.
+fn recording_source(starts: Arc<Mutex<Vec<Waypoint>>>) -> drom_host::executor::CandidateSource {
+    Box::new(move |_call, _scene, start| {
+        starts.lock().unwrap().push(*start);
+        let pose = start.pose();
+        let rise = (0..=10)
+            .map(|k| {
+                Waypoint::from_pose(
+                    &pose.translated([0.0, 0.0, 0.002 * k as f64]),
+                    start.gripper(),
+                )
+            })
+            .collect();
+        Ok(vec![rise])
+    })
+}
+
+fn call(skill: &str, object: &str) -> SkillCall {
+    SkillCall {
+        skill: skill.to_string(),
+        args: vec![object.to_string()],
+        line: 1,
+        step: 1,
+    }
+}
+
+fn down(position: [f64; 3]) -> [f64; 7] {
+    [position[0], position[1], position[2], 1.0, 0.0, 0.0, 0.0]
+}
+
+fn assert_inside(skill: &drom_core::skill::Skill, cube: [f64; 4], start: &Pose) {
+    let objects = [drom_core::ObjectPose {
+        position: [cube[0], cube[1], cube[2]],
+        yaw_rad: cube[3].to_radians(),
+    }];
+    let nearest = skill.nearest_start(&objects, start).unwrap();
+    assert!(
+        nearest.distance_m(start) < 2e-3 && nearest.angle_rad(start) < 0.5_f64.to_radians(),
+        "the model was asked from {start:?}, outside the start distribution (nearest {nearest:?})"
+    );
+}
+
+#[test]
+fn a_hand_outside_the_skills_start_region_is_moved_into_it_first() {
+    let stack = skill("stack_cube");
+    let cube = [0.40, 0.0, 0.025, 30.0];
+    // 6 cm below stack_cube's start region, as a pick that lifted little leaves it.
+    let low = down([0.40, 0.05, 0.08]);
+    let starts = Arc::new(Mutex::new(Vec::new()));
+    let mut executor = RobotExecutor::new(
+        panda(low, cube),
+        vec![stack.clone()],
+        recording_source(starts.clone()),
+    )
+    .unwrap();
+    let scene = executor.scene();
+    let outcome = executor
+        .execute(&call("stack_cube", "red"), &scene)
+        .unwrap();
+    assert!(outcome.detail.starts_with("moved"), "{}", outcome.detail);
+    let start = starts.lock().unwrap()[0].pose();
+    assert!(
+        start.position.z >= 0.14 - 1e-3,
+        "asked from z {}",
+        start.position.z
+    );
+    assert_inside(&stack, cube, &start);
+}
+
+#[test]
+fn a_hand_inside_the_start_region_starts_where_it_is() {
+    let stack = skill("stack_cube");
+    let cube = [0.40, 0.0, 0.025, 30.0];
+    let region = stack.spec.augmentation.start.region.unwrap();
+    let centre: Vec<f64> = (0..3)
+        .map(|i| 0.5 * (region.min[i] + region.max[i]))
+        .collect();
+    let demo_start = stack.demo_start(0, &[]).unwrap();
+    let q = demo_start.orientation.quaternion();
+    let tcp = [centre[0], centre[1], centre[2], q.i, q.j, q.k, q.w];
+    let starts = Arc::new(Mutex::new(Vec::new()));
+    let mut executor = RobotExecutor::new(
+        panda(tcp, cube),
+        vec![stack.clone()],
+        recording_source(starts.clone()),
+    )
+    .unwrap();
+    let scene = executor.scene();
+    let outcome = executor
+        .execute(&call("stack_cube", "red"), &scene)
+        .unwrap();
+    assert!(!outcome.detail.contains("moved"), "{}", outcome.detail);
+    let start = starts.lock().unwrap()[0].pose();
+    assert!(
+        start.distance_m(&Pose::from_xyz_quat(
+            [tcp[0], tcp[1], tcp[2]],
+            [tcp[3], tcp[4], tcp[5], tcp[6]]
+        )) < 1e-9
+    );
+}
