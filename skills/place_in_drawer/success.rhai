@@ -1,6 +1,9 @@
 // place_in_drawer succeeds when the object is inside the drawer's volume and the drawer
 // has not been displaced. `args.held`: the cube the skill started holding.
 let id = args.held;
+if type_of(id) == "()" {
+    return fail("failed grasp", "the hand held nothing when the skill started");
+}
 if after.gripper.holding.contains(id) {
     return fail("placement failure", `${id} was never released`);
 }

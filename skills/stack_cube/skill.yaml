@@ -14,7 +14,9 @@ augmentation:
   count: 300
   objects:
     target:
-      x: [0.2, 0.5]
+      # Nearer the base than 0.30 m a Panda pointing down reaches the table only with
+      # its elbow and wrist at their limits: the descent cannot be tracked there.
+      x: [0.30, 0.5]
       y: [-0.1, 0.1]
       z: [0.0, 0.05]
       yaw_deg: [0, 180]

@@ -2,6 +2,9 @@
 // 5 s of simulated time without toppling. `args.target`: the target; `args.held`: the
 // cube the skill started holding.
 let top = args.held;
+if type_of(top) == "()" {
+    return fail("failed grasp", "the hand held nothing when the skill started");
+}
 let base = args.target;
 if after.gripper.holding.contains(top) {
     return fail("placement failure", `${top} was never released`);

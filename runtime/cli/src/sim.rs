@@ -143,9 +143,13 @@ pub fn diffusion_source(
             .into_iter()
             .map(|object| object.pose)
             .collect();
-        generator
+        let sampled = generator
             .candidates(skill, robot, &objects, start, n, call.step as u64)
-            .map_err(|e| format!("{e:#}"))
+            .map_err(|e| format!("{e:#}"))?;
+        if sampled.accepted.is_empty() {
+            return Err(sampled.none_accepted());
+        }
+        Ok(sampled.accepted)
     })
 }
 
@@ -204,6 +208,25 @@ pub fn reset_to_scene(
     Ok(skipped)
 }
 
+/// A call's sampled candidates after ranking.
+struct Sampled {
+    /// Best first.
+    accepted: Vec<Vec<Waypoint>>,
+    /// Why each of the others was refused.
+    rejected: Vec<String>,
+}
+
+impl Sampled {
+    /// Why none can be run: every candidate refused by ranking.
+    fn none_accepted(&self) -> String {
+        format!(
+            "ranking refused all {} sampled candidates: {}",
+            self.rejected.len(),
+            self.rejected.join("; ")
+        )
+    }
+}
+
 struct Generator {
     model: DiffusionModel,
     encoder: Encoder,
@@ -220,7 +243,7 @@ impl Generator {
         start: &Waypoint,
         n: usize,
         seed: u64,
-    ) -> anyhow::Result<Vec<Vec<Waypoint>>> {
+    ) -> anyhow::Result<Sampled> {
         let id = skill.spec.id.0.clone();
         if !self.embeddings.contains_key(&id) {
             let embedding = self
@@ -246,7 +269,16 @@ impl Generator {
                 .unwrap_or(f64::MAX)
                 .total_cmp(&b.score.unwrap_or(f64::MAX))
         });
-        Ok(accepted.into_iter().map(|c| c.waypoints.clone()).collect())
+        let rejected = ranked
+            .candidates
+            .iter()
+            .filter_map(|c| c.rejection.as_ref())
+            .map(|r| r.to_string())
+            .collect();
+        Ok(Sampled {
+            accepted: accepted.into_iter().map(|c| c.waypoints.clone()).collect(),
+            rejected,
+        })
     }
 }
 
@@ -348,7 +380,7 @@ pub fn eval_sim(cli: &Cli, args: &EvalSimArgs) -> anyhow::Result<ExitCode> {
                     }
                 };
                 let joints = robot.driver.state().map(|s| s.joints).unwrap_or_default();
-                let candidates: Vec<Vec<Waypoint>> = match (&mut generator, args.source) {
+                let sampled = match (&mut generator, args.source) {
                     (Some(generator), Source::Diffusion) => generator.candidates(
                         skill,
                         spec,
@@ -357,8 +389,12 @@ pub fn eval_sim(cli: &Cli, args: &EvalSimArgs) -> anyhow::Result<ExitCode> {
                         args.candidates,
                         seed * 100_003 + index as u64,
                     )?,
-                    _ => vec![dmp.waypoints().to_vec()],
+                    _ => Sampled {
+                        accepted: vec![dmp.waypoints().to_vec()],
+                        rejected: Vec::new(),
+                    },
                 };
+                let candidates = &sampled.accepted;
                 let outcome = match first_feasible(
                     robot,
                     candidates.iter().map(Vec::as_slice),
@@ -369,7 +405,11 @@ pub fn eval_sim(cli: &Cli, args: &EvalSimArgs) -> anyhow::Result<ExitCode> {
                     Err(reasons) => drom_host::rollout::RolloutOutcome {
                         verdict: Verdict::Failure {
                             category: FailureCategory::UnfeasibleTrajectory,
-                            detail: reasons,
+                            detail: if candidates.is_empty() {
+                                sampled.none_accepted()
+                            } else {
+                                reasons
+                            },
                         },
                         report: None,
                         ids,

@@ -1,6 +1,6 @@
 //! `drom run`, `drom plan`, `drom ask`, `drom eval planner` and `drom eval system`.
 
-use std::collections::BTreeMap;
+use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::{Arc, Mutex};
@@ -1181,6 +1181,7 @@ pub struct EvalTasksArgs {
     /// Only the first N matching lines.
     #[arg(long)]
     limit: Option<usize>,
+
     #[command(flatten)]
     llm: LlmArgs,
     #[command(flatten)]
@@ -1189,10 +1190,27 @@ pub struct EvalTasksArgs {
     model: ModelArgs,
 }
 
-/// Places the scene's cubes at random, 9 cm or more apart, where pick_cube's range says
-/// cubes lie (x 0.30–0.50 m, y ±0.10 m when that skill is absent).
-fn scatter_cubes(scene: &mut SceneFile, loaded: &Loaded, seed: u64) {
-    use rand::{Rng, SeedableRng};
+/// How far `open_drawer` pulls the drawer towards the robot (its demos pull 0.20 m).
+const DRAWER_OPEN_TRAVEL_M: f64 = 0.20;
+/// Cube centres stay this far behind the open drawer's handle: the front panel sweeps the
+/// table 5 cm behind it and the tilted hand holds it there.
+const DRAWER_CLEARANCE_M: f64 = 0.08;
+/// Cubes no plan names wait in a row on the robot's left, beyond every skill's range.
+const PARKING_Y_M: f64 = 0.45;
+/// Neighbouring cubes at least this far apart leave room for the open fingers (8 cm).
+const CUBE_SPACING_M: f64 = 0.09;
+
+/// Places the cubes `named` at random, 9 cm or more apart, where pick_cube's range says
+/// cubes lie (x 0.30–0.50 m, y ±0.10 m when that skill is absent), in front of the
+/// drawer's sweep when a plan opens it; parks the scene's other cubes in a row on the
+/// robot's left, so they neither crowd the named ones nor stand in a skill's way.
+fn scatter_cubes(
+    scene: &mut SceneFile,
+    loaded: &Loaded,
+    seed: u64,
+    named: &BTreeSet<String>,
+    opens_drawer: bool,
+) -> anyhow::Result<()> {
     let range = loaded
         .skills
         .skills
@@ -1200,22 +1218,81 @@ fn scatter_cubes(scene: &mut SceneFile, loaded: &Loaded, seed: u64) {
         .find(|s| s.spec.id.0 == "pick_cube")
         .and_then(|s| s.spec.augmentation.ranges.first().cloned().flatten());
     let (x, y) = range.map_or(([0.30, 0.50], [-0.10, 0.10]), |r| (r.x, r.y));
+    place_cubes(scene, x, y, seed, named, opens_drawer)
+}
+
+fn place_cubes(
+    scene: &mut SceneFile,
+    x: [f64; 2],
+    y: [f64; 2],
+    seed: u64,
+    named: &BTreeSet<String>,
+    opens_drawer: bool,
+) -> anyhow::Result<()> {
+    use rand::{Rng, SeedableRng};
+    let mut x_max = x[1];
+    if opens_drawer && let Some(drawer) = scene.scene.of_kind("drawer").next() {
+        x_max = x_max.min(drawer.pose.position[0] - DRAWER_OPEN_TRAVEL_M - DRAWER_CLEARANCE_M);
+    }
+    anyhow::ensure!(
+        x_max > x[0],
+        "no room for cubes: pick_cube's range ends at x {:.2} m, inside the open drawer's sweep",
+        x[0]
+    );
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut placed: Vec<[f64; 2]> = Vec::new();
+    let named_count = scene
+        .scene
+        .objects
+        .iter()
+        .filter(|o| o.kind == "cube" && named.contains(&o.id.0))
+        .count();
+    // Whole layouts are drawn until one fits: cube by cube, an early cube in the middle
+    // can leave no room for the last.
+    let spots = (0..200)
+        .find_map(|_| {
+            let mut placed: Vec<[f64; 2]> = Vec::with_capacity(named_count);
+            for _ in 0..named_count {
+                let spot = (0..200).find_map(|_| {
+                    let candidate = [rng.random_range(x[0]..x_max), rng.random_range(y[0]..y[1])];
+                    placed
+                        .iter()
+                        .all(|p| (p[0] - candidate[0]).hypot(p[1] - candidate[1]) >= CUBE_SPACING_M)
+                        .then_some(candidate)
+                })?;
+                placed.push(spot);
+            }
+            Some(placed)
+        })
+        .with_context(|| {
+            format!(
+                "no room for {named_count} cubes {:.0} cm apart in x {:.2}..{x_max:.2}, y {:.2}..{:.2}",
+                CUBE_SPACING_M * 1e2,
+                x[0],
+                y[0],
+                y[1]
+            )
+        })?;
+    let mut spots = spots.into_iter();
+    let mut parked = 0usize;
     for object in scene.scene.objects.iter_mut().filter(|o| o.kind == "cube") {
-        for _ in 0..200 {
-            let candidate = [rng.random_range(x[0]..x[1]), rng.random_range(y[0]..y[1])];
-            if placed
-                .iter()
-                .all(|p| (p[0] - candidate[0]).hypot(p[1] - candidate[1]) >= 0.09)
-            {
-                object.pose.position = [candidate[0], candidate[1], 0.0];
+        let spot = if named.contains(&object.id.0) {
+            spots.next()
+        } else {
+            None
+        };
+        match spot {
+            Some(spot) => {
+                object.pose.position = [spot[0], spot[1], 0.0];
                 object.pose.yaw_rad = rng.random_range(0.0..std::f64::consts::FRAC_PI_2);
-                placed.push(candidate);
-                break;
+            }
+            None => {
+                object.pose.position = [0.20 + CUBE_SPACING_M * parked as f64, PARKING_Y_M, 0.0];
+                object.pose.yaw_rad = 0.0;
+                parked += 1;
             }
         }
     }
+    Ok(())
 }
 
 /// `drom eval tasks`: long-horizon requests end to end in the simulator: route, plan,
@@ -1265,11 +1342,27 @@ pub fn eval_tasks(cli: &Cli, args: &EvalTasksArgs) -> anyhow::Result<ExitCode> {
     };
     for (index, case) in cases.iter().enumerate() {
         let mut scene = case.scene.clone();
+        let gold = case.gold.as_deref().unwrap_or_default();
+        let mut named: BTreeSet<String> = gold
+            .iter()
+            .flatten()
+            .filter_map(|step| step.object.clone())
+            .collect();
+        if gold.is_empty() {
+            named = scene.scene.objects.iter().map(|o| o.id.0.clone()).collect();
+        }
+        let opens_drawer = gold
+            .iter()
+            .flatten()
+            .any(|step| step.action == "open_drawer");
         scatter_cubes(
             &mut scene,
             &loaded,
             args.placement_seed * 1_000_003 + index as u64,
-        );
+            &named,
+            opens_drawer,
+        )
+        .with_context(|| format!("placing the cubes of \"{}\"", case.text))?;
         let world = world(&loaded, &scene);
         let classified = language.classify(&case.text)?;
         let script = match &classified.routing.decision {
@@ -1310,6 +1403,7 @@ pub fn eval_tasks(cli: &Cli, args: &EvalTasksArgs) -> anyhow::Result<ExitCode> {
                         source,
                     )
                     .map_err(|e| anyhow!(e))?;
+
                     let (executor, result) = host.run(&checked, executor);
                     let steps: Vec<String> = executor
                         .log
@@ -1361,4 +1455,71 @@ pub fn eval_tasks(cli: &Cli, args: &EvalTasksArgs) -> anyhow::Result<ExitCode> {
         }
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+
+    fn table() -> SceneFile {
+        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/table.yaml");
+        load_scene(&path).unwrap()
+    }
+
+    #[test]
+    fn named_cubes_are_spread_in_range_and_out_of_the_open_drawers_way() {
+        let named: BTreeSet<String> = ["red", "blue", "green"].map(String::from).into();
+        for seed in 0..20 {
+            let mut scene = table();
+            place_cubes(&mut scene, [0.30, 0.50], [-0.10, 0.10], seed, &named, true).unwrap();
+            let cubes: Vec<_> = scene.scene.of_kind("cube").collect();
+            let placed: Vec<_> = cubes.iter().filter(|c| named.contains(&c.id.0)).collect();
+            assert_eq!(placed.len(), 3);
+            for cube in &placed {
+                let [x, y, _] = cube.pose.position;
+                // The drawer's handle comes to x 0.42 when open; 4 cm clearance.
+                assert!(
+                    (0.30..=0.38 + 1e-9).contains(&x) && (-0.10..=0.10).contains(&y),
+                    "{x} {y}"
+                );
+            }
+            for (i, a) in placed.iter().enumerate() {
+                for b in &placed[i + 1..] {
+                    let (pa, pb) = (a.pose.position, b.pose.position);
+                    assert!((pa[0] - pb[0]).hypot(pa[1] - pb[1]) >= CUBE_SPACING_M);
+                }
+            }
+            for cube in cubes.iter().filter(|c| !named.contains(&c.id.0)) {
+                assert_eq!(
+                    cube.pose.position[1], PARKING_Y_M,
+                    "{} is parked",
+                    cube.id.0
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn without_the_drawer_the_whole_range_is_used_and_overcrowding_is_an_error() {
+        let named: BTreeSet<String> = ["red", "blue"].map(String::from).into();
+        let reach = (0..40)
+            .map(|seed| {
+                let mut scene = table();
+                place_cubes(&mut scene, [0.30, 0.50], [-0.10, 0.10], seed, &named, false).unwrap();
+                scene.scene.find("red").unwrap().pose.position[0]
+            })
+            .fold(0.0, f64::max);
+        assert!(reach > 0.42, "red never placed beyond x {reach}");
+        let all: BTreeSet<String> = table()
+            .scene
+            .objects
+            .iter()
+            .map(|o| o.id.0.clone())
+            .collect();
+        let mut scene = table();
+        let error =
+            place_cubes(&mut scene, [0.30, 0.34], [-0.02, 0.02], 0, &all, false).unwrap_err();
+        assert!(error.to_string().contains("no room for 7 cubes"), "{error}");
+    }
 }

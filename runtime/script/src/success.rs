@@ -300,6 +300,31 @@ mod tests {
         );
     }
 
+    /// The bundled checks of skills that start holding something, when the hand is empty.
+    #[test]
+    fn a_place_that_starts_with_an_empty_hand_is_a_failed_grasp() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../skills");
+        for skill in ["stack_cube", "place_in_drawer"] {
+            let check = SuccessCheck::load(&root.join(skill).join("success.rhai")).unwrap();
+            let args = BTreeMap::from([
+                ("target".to_string(), "blue".to_string()),
+                ("drawer".to_string(), "drawer".to_string()),
+            ]);
+            let world = json!({"objects": {"blue": {"x": 0.4, "y": 0.0, "z": 0.025, "tilt_deg": 0.0}}, "gripper": {"holding": []}});
+            let verdict = check.evaluate(&args, &world, &world, &mut |_| Ok(world.clone()));
+            assert!(
+                matches!(
+                    verdict,
+                    Ok(Verdict::Failure {
+                        category: FailureCategory::FailedGrasp,
+                        ..
+                    })
+                ),
+                "{skill}: {verdict:?}"
+            );
+        }
+    }
+
     #[test]
     fn wait_is_performed_by_the_caller_and_replayed() {
         let source = r#"
