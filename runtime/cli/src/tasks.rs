@@ -1192,8 +1192,9 @@ pub struct EvalTasksArgs {
 
 /// How far `open_drawer` pulls the drawer towards the robot (its demos pull 0.20 m).
 const DRAWER_OPEN_TRAVEL_M: f64 = 0.20;
-/// Cube centres stay this far behind the open drawer's handle: the front panel sweeps the
-/// table 5 cm behind it and the tilted hand holds it there.
+/// Cube centres stay this far towards the robot from the open drawer's handle: the front
+/// panel sweeps the table 5 cm behind it, and a hand gripping a cube spans ±10 cm at the
+/// handle's height.
 const DRAWER_CLEARANCE_M: f64 = 0.08;
 /// Cubes no plan names wait in a row on the robot's left, beyond every skill's range.
 const PARKING_Y_M: f64 = 0.45;
@@ -1478,9 +1479,9 @@ mod tests {
             assert_eq!(placed.len(), 3);
             for cube in &placed {
                 let [x, y, _] = cube.pose.position;
-                // The drawer's handle comes to x 0.42 when open; 4 cm clearance.
+                // The drawer's handle comes to x 0.42 when open; 8 cm clearance.
                 assert!(
-                    (0.30..=0.38 + 1e-9).contains(&x) && (-0.10..=0.10).contains(&y),
+                    (0.30..=0.34 + 1e-9).contains(&x) && (-0.10..=0.10).contains(&y),
                     "{x} {y}"
                 );
             }
