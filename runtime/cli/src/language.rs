@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use anyhow::{Context, anyhow};
-use drom_core::skill::{SkillSet, SlotRole};
+use drom_core::skill::{Skill, SkillSet, SlotRole};
 use drom_dataset::drom_home;
 use drom_language::{
     Argument, ConformalOptions, Decision, Encoder, Router, Routing, default_model_dir,
@@ -133,7 +133,16 @@ pub(crate) fn classify_with(
         .into_iter()
         .next()
         .ok_or_else(|| anyhow!("no embedding"))?;
-    let routing = router.route(&embedding);
+    let mut routing = router.route(&embedding);
+    if let Decision::Skill { skill } = &routing.decision
+        && let Some(skill) = skills.get(skill)
+        && let Some(why) = beyond_one_call(text, skill, skills, objects)
+    {
+        tracing::debug!(skill = %skill.spec.id, why, request = text, "one skill fits, but the request asks for more");
+        routing.decision = Decision::Planner {
+            reason: drom_language::PlannerReason::Compound,
+        };
+    }
     let mut args = BTreeMap::new();
     if let Decision::Skill { skill } = &routing.decision
         && let Some(skill) = skills.get(skill)
@@ -152,6 +161,92 @@ pub(crate) fn classify_with(
         }
     }
     Ok(Classified { routing, args })
+}
+
+/// Words that order actions: a request that uses one asks for several calls.
+const SEQUENCING_WORDS: [&str; 6] = ["then", "after", "afterwards", "before", "finally", "next"];
+
+/// Why `text` asks for more than one call of `skill`, if it does: it sequences actions
+/// ("… then close it"), names more of the scene's objects than the skill takes (one
+/// more when it starts holding something, which the request may name), or names a kind
+/// of object the skill neither acts on nor speaks of in its examples ("… in the
+/// drawer" for pick_cube). Conformal
+/// prediction sees only how near the request is to each skill's examples, and a
+/// two-step request is near the examples of its main step.
+fn beyond_one_call(
+    text: &str,
+    skill: &Skill,
+    skills: &SkillSet,
+    objects: &[String],
+) -> Option<String> {
+    let words: Vec<String> = text
+        .split(|c: char| !c.is_alphanumeric() && c != '_')
+        .filter(|w| !w.is_empty())
+        .map(str::to_lowercase)
+        .collect();
+    let mentions = |name: &str| {
+        let name = name.to_lowercase();
+        words
+            .iter()
+            .any(|w| *w == name || w.strip_suffix('s') == Some(name.as_str()))
+    };
+    if let Some(word) = words
+        .iter()
+        .find(|w| SEQUENCING_WORDS.contains(&w.as_str()))
+    {
+        // "next to the red cube" places; it does not sequence.
+        let placing = word == "next"
+            && words
+                .windows(2)
+                .any(|pair| pair[0] == "next" && pair[1] == "to");
+        if !placing {
+            return Some(format!("`{word}` orders several actions"));
+        }
+    }
+    // `holding(_)`, `holding_battery`: the skill acts on what is in the hand.
+    let holds = skill
+        .spec
+        .requires
+        .iter()
+        .any(|literal| literal.predicate.starts_with("holding") && !literal.negated);
+    let parameters = skill
+        .spec
+        .objects
+        .iter()
+        .filter(|slot| slot.role == SlotRole::Parameter)
+        .count();
+    let named: Vec<&String> = objects.iter().filter(|id| mentions(id)).collect();
+    if named.len() > parameters + usize::from(holds) {
+        return Some(format!(
+            "it names {} objects and `{}` takes {parameters}",
+            named.len(),
+            skill.spec.id
+        ));
+    }
+    if !holds {
+        // A kind the skill's own examples speak of is its own ("stir the container").
+        let spoken = |kind: &str| {
+            std::iter::once(&skill.spec.description)
+                .chain(&skill.utterances)
+                .any(|example| example.to_lowercase().contains(kind))
+        };
+        let own: Vec<&str> = skill
+            .spec
+            .objects
+            .iter()
+            .map(|slot| slot.kind.as_str())
+            .collect();
+        let foreign = skills
+            .skills
+            .iter()
+            .flat_map(|other| other.spec.objects.iter().map(|slot| slot.kind.as_str()))
+            .filter(|kind| !own.contains(kind) && !spoken(kind))
+            .find(|kind| mentions(kind));
+        if let Some(kind) = foreign {
+            return Some(format!("`{}` does not act on a {kind}", skill.spec.id));
+        }
+    }
+    None
 }
 
 pub(crate) fn args_json(args: &BTreeMap<String, Argument>) -> serde_json::Value {
@@ -184,6 +279,8 @@ pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
                 drom_language::PlannerReason::NoSkillFits =>
                     "no skill fits: out of scope or a multi-step task",
                 drom_language::PlannerReason::Ambiguous => "ambiguous: several skills fit",
+                drom_language::PlannerReason::Compound =>
+                    "one skill fits, but the request asks for more than one call",
             }
         ),
     }
@@ -483,4 +580,75 @@ fn args_match(found: &BTreeMap<String, Argument>, gold: &BTreeMap<String, String
             (_, _) => false,
         }
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
+    use super::*;
+
+    fn skills() -> SkillSet {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let robots = drom_core::robot::load_robots(&root.join("robots"));
+        drom_core::skill::load_skills(&root.join("skills"), &robots)
+    }
+
+    fn cubes() -> Vec<String> {
+        ["red", "blue", "green", "black", "purple", "gray", "yellow"]
+            .map(String::from)
+            .to_vec()
+    }
+
+    fn beyond(text: &str, skill: &str) -> Option<String> {
+        let skills = skills();
+        beyond_one_call(text, skills.get(skill).unwrap(), &skills, &cubes())
+    }
+
+    #[test]
+    fn requests_for_several_calls_are_told_from_single_ones() {
+        let several = [
+            (
+                "put the green cube inside the drawer, then close it",
+                "place_in_drawer",
+                "`then`",
+            ),
+            (
+                "stash the blue block away in the drawer and shut it",
+                "pick_cube",
+                "drawer",
+            ),
+            (
+                "clear the table of the green, yellow and purple cubes",
+                "pick_cube",
+                "3 objects",
+            ),
+            (
+                "press the button and then slide the nut",
+                "button",
+                "`then`",
+            ),
+        ];
+        for (text, skill, why) in several {
+            let found = beyond(text, skill);
+            assert!(
+                found.as_deref().is_some_and(|w| w.contains(why)),
+                "{text}: {found:?}"
+            );
+        }
+        let single = [
+            ("pick up the green block", "pick_cube"),
+            ("stack it on the blue block", "stack_cube"),
+            // The held cube may be named: whether it is held, the world decides.
+            ("put the red cube on the blue cube", "stack_cube"),
+            (
+                "place the cube next to the drawer handle",
+                "place_in_drawer",
+            ),
+            ("could you put the bottle at the target?", "place_bottle"),
+            ("stir the container contents", "stir"),
+        ];
+        for (text, skill) in single {
+            assert_eq!(beyond(text, skill), None, "{text}");
+        }
+    }
 }

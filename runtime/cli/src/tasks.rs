@@ -25,7 +25,7 @@ use serde_json::json;
 
 use crate::Cli;
 use crate::diffusion::{ModelArgs, ready};
-use crate::language::{RouterArgs, prepare};
+use crate::language::{Classified, RouterArgs, prepare};
 use crate::load::{Loaded, load, print_errors};
 
 use drom_planner::DEFAULT_LLM_FILE;
@@ -1106,18 +1106,9 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
             };
         let started = Instant::now();
         let classified = language.classify(request)?;
-        let produced: Option<Vec<PlanStep>> = match &classified.routing.decision {
-            Route::Skill { skill } => {
-                let object = classified.args.values().find_map(|a| match a {
-                    Argument::Found(id) => Some(id.clone()),
-                    _ => None,
-                });
-                Some(vec![PlanStep {
-                    action: skill.clone(),
-                    object,
-                }])
-            }
-            Route::Planner { .. } => match planner.plan(request, &world, Some(&guide))?.decision {
+        let produced: Option<Vec<PlanStep>> = match runnable_step(&classified, &world) {
+            Some(step) => Some(vec![step]),
+            None => match planner.plan(request, &world, Some(&guide))?.decision {
                 Decision::Plan(plan) => Some(plan.plain_steps()),
                 Decision::Refusal { .. } => None,
             },
@@ -1188,6 +1179,30 @@ pub struct EvalTasksArgs {
     router: RouterArgs,
     #[command(flatten)]
     model: ModelArgs,
+}
+
+/// The router's single skill call, when it can run alone here: every argument found and
+/// its requirements met in `world`. Otherwise the planner decides: the router knows
+/// words, not state, and "put the red cube in the drawer" routes to place_in_drawer,
+/// which needs the cube in the hand and the drawer open.
+fn runnable_step(classified: &Classified, world: &World) -> Option<PlanStep> {
+    let Route::Skill { skill } = &classified.routing.decision else {
+        return None;
+    };
+    let mut found = Vec::new();
+    for argument in classified.args.values() {
+        match argument {
+            Argument::Found(id) => found.push(id.clone()),
+            Argument::Missing | Argument::Ambiguous(_) => return None,
+        }
+    }
+    let step = PlanStep {
+        action: skill.clone(),
+        object: found.into_iter().next(),
+    };
+    drom_planner::semantics::check(world, std::slice::from_ref(&step))
+        .is_ok()
+        .then_some(step)
 }
 
 /// How far `open_drawer` pulls the drawer towards the robot (its demos pull 0.20 m).
@@ -1366,27 +1381,18 @@ pub fn eval_tasks(cli: &Cli, args: &EvalTasksArgs) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("placing the cubes of \"{}\"", case.text))?;
         let world = world(&loaded, &scene);
         let classified = language.classify(&case.text)?;
-        let script = match &classified.routing.decision {
-            Route::Skill { skill } => {
-                let object = classified.args.values().find_map(|a| match a {
-                    Argument::Found(id) => Some(id.clone()),
-                    _ => None,
-                });
+        let script = match runnable_step(&classified, &world) {
+            Some(step) => {
                 let header = Header {
                     request: case.text.clone(),
                     planner: "router".to_string(),
                     thinking: None,
                     planned_at: now_utc(),
                 };
-                let items = [drom_core::plan::PlanItem::Step(PlanStep {
-                    action: skill.clone(),
-                    object,
-                })];
+                let items = [drom_core::plan::PlanItem::Step(step)];
                 Some(to_script(&header, &Body::Items(&items)))
             }
-            Route::Planner { .. } => {
-                script_of(&planner.plan(&case.text, &world, Some(&guide))?, &case.text)
-            }
+            None => script_of(&planner.plan(&case.text, &world, Some(&guide))?, &case.text),
         };
         let crate::sim::Prepared {
             success,

@@ -113,6 +113,9 @@ pub enum PlannerReason {
     NoSkillFits,
     /// The prediction set has several skills.
     Ambiguous,
+    /// One skill fits, but the request asks for more than one call of it: it sequences
+    /// actions, or names more objects (or kinds of object) than the skill acts on.
+    Compound,
 }
 
 /// A routed query: the set, every score against its threshold, the decision.
