@@ -452,6 +452,9 @@ pub struct GenerateArgs {
     /// DDIM steps (default: the checkpoint's).
     #[arg(long)]
     steps: Option<usize>,
+    /// Sampling temperature (default: the skill's `sampling.temperature`).
+    #[arg(long)]
+    temperature: Option<f64>,
     /// Write the candidates as JSON here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -540,14 +543,26 @@ pub fn generate(cli: &Cli, args: &GenerateArgs) -> anyhow::Result<ExitCode> {
     let steps = args
         .steps
         .unwrap_or(ready.model.manifest.config.diffusion.ddim_steps);
-    let trajectories = ready.model.sample_steps(
+    let temperature = match args.temperature {
+        Some(t) => t,
+        None => ready
+            .loaded
+            .skills
+            .get(&args.skill)
+            .map_or(1.0, |s| s.spec.sampling.temperature),
+    };
+    let options = drom_diffusion::SampleOptions {
+        ddim_steps: Some(steps),
+        temperature,
+    };
+    let trajectories = ready.model.sample_with(
         &args.skill,
         &embedding,
         &args.objects,
         &start,
         args.n,
         args.seed,
-        steps,
+        &options,
     )?;
     let elapsed = started.elapsed();
     let meta = ready.model.skill(&args.skill)?;
@@ -735,13 +750,18 @@ pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<Exi
             for (i, (trajectory, objects)) in
                 truth.trajectories.iter().zip(&truth.contexts).enumerate()
             {
-                let candidates = ready.model.sample(
+                let options = drom_diffusion::SampleOptions {
+                    ddim_steps: None,
+                    temperature: skill.spec.sampling.temperature,
+                };
+                let candidates = ready.model.sample_with(
                     &skill.spec.id.0,
                     embedding,
                     objects,
                     trajectory.first(),
                     args.n,
                     args.seed.wrapping_add(i as u64),
+                    &options,
                 )?;
                 let ranked = rank(candidates, &limits);
                 results.extend(evaluate_case(&ranked, trajectory.waypoints()));

@@ -9,7 +9,7 @@ use anyhow::Context;
 use drom_core::robot::RobotSpec;
 use drom_core::skill::{PoseRange, Skill};
 use drom_core::{Trajectory, Waypoint};
-use drom_diffusion::{DiffusionModel, RankLimits, rank};
+use drom_diffusion::{DiffusionModel, RankLimits, SampleOptions, rank};
 use drom_dmp::{AugmentOptions, augment_skill};
 use drom_host::plugin::SearchPath;
 use drom_host::robot::Robot;
@@ -57,6 +57,9 @@ pub struct EvalSimArgs {
     /// Candidates sampled per rollout (diffusion).
     #[arg(long, default_value_t = 10)]
     candidates: usize,
+    /// Sampling temperature for every skill (default: each skill's `sampling.temperature`).
+    #[arg(long)]
+    temperature: Option<f64>,
 }
 
 /// Opens the simulated robot a skill runs on, with a hint when the plugin is not built.
@@ -130,6 +133,7 @@ pub fn diffusion_source(
         model: ready.model,
         encoder: ready.encoder,
         embeddings: BTreeMap::new(),
+        temperature: None,
     };
     Box::new(move |call, scene, start| {
         let skill = skills
@@ -231,6 +235,8 @@ struct Generator {
     model: DiffusionModel,
     encoder: Encoder,
     embeddings: BTreeMap<String, Vec<f32>>,
+    /// Overrides every skill's `sampling.temperature`.
+    temperature: Option<f64>,
 }
 
 impl Generator {
@@ -255,9 +261,19 @@ impl Generator {
         }
         let meta = self.model.skill(&id)?;
         let limits = RankLimits::for_skill(meta, robot.workspace);
-        let sampled = self
-            .model
-            .sample(&id, &self.embeddings[&id], objects, start, n, seed)?;
+        let options = SampleOptions {
+            ddim_steps: None,
+            temperature: self.temperature.unwrap_or(skill.spec.sampling.temperature),
+        };
+        let sampled = self.model.sample_with(
+            &id,
+            &self.embeddings[&id],
+            objects,
+            start,
+            n,
+            seed,
+            &options,
+        )?;
         let ranked = rank(sampled, &limits);
         let mut accepted: Vec<_> = ranked
             .candidates
@@ -290,6 +306,7 @@ pub fn eval_sim(cli: &Cli, args: &EvalSimArgs) -> anyhow::Result<ExitCode> {
                 model: ready.model,
                 encoder: ready.encoder,
                 embeddings: BTreeMap::new(),
+                temperature: args.temperature,
             };
             (ready.loaded, Some(generator))
         }

@@ -181,6 +181,35 @@ pub struct SkillSpec {
     /// How a simulator sets the world up for this skill on its own (`drom eval sim`, demo
     /// replay); absent for skills without a simulated robot.
     pub simulation: Option<SimulationSetup>,
+    /// How the diffusion model samples this skill's trajectories.
+    pub sampling: SamplingSettings,
+}
+
+/// The `sampling:` section of `skill.yaml`.
+///
+/// ```yaml
+/// sampling:
+///   temperature: 0.5   # scale of the starting noise: lower is more precise, less varied
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SamplingSettings {
+    /// Scale of the diffusion sampler's starting noise, in `[0, 2]`; 1 by default. A skill
+    /// that needs a precise grasp more than varied candidates samples better below 1.
+    #[serde(default = "unit_temperature")]
+    pub temperature: f64,
+}
+
+fn unit_temperature() -> f64 {
+    1.0
+}
+
+impl Default for SamplingSettings {
+    fn default() -> SamplingSettings {
+        SamplingSettings {
+            temperature: unit_temperature(),
+        }
+    }
 }
 
 /// The `simulation:` section of `skill.yaml`: the world a skill starts in when it is run
@@ -391,6 +420,8 @@ struct SkillFile {
     effects: Vec<String>,
     #[serde(default)]
     simulation: Option<SimulationSetup>,
+    #[serde(default)]
+    sampling: SamplingSettings,
 }
 
 #[derive(Deserialize)]
@@ -778,6 +809,14 @@ fn validate_spec(
             })
             .collect()
     };
+    let temperature = file.sampling.temperature;
+    if !(0.0..=2.0).contains(&temperature) {
+        return Err(Error::invalid(
+            field_location(path, text, &[Step::Key("sampling")], "temperature"),
+            "a sampling temperature in [0, 2]",
+            temperature.to_string(),
+        ));
+    }
     let requires = parse_literals("requires", &file.requires)?;
     let effects = parse_literals("effects", &file.effects)?;
     let spec = SkillSpec {
@@ -793,6 +832,7 @@ fn validate_spec(
         requires,
         effects,
         simulation: file.simulation,
+        sampling: file.sampling,
     };
     Ok(spec)
 }
@@ -1277,6 +1317,19 @@ augmentation:
             Some(10),
             Some("augmentation.objects.object.x"),
             "min <= max",
+        );
+        check(
+            |d| {
+                replace(
+                    &d.join("skill.yaml"),
+                    "yaw_deg: [0, 90]\n",
+                    "yaw_deg: [0, 90]\nsampling:\n  temperature: 3.5\n",
+                )
+            },
+            "skill.yaml",
+            Some(15),
+            Some("sampling.temperature"),
+            "in [0, 2]",
         );
         check(
             |d| replace(&d.join("skill.yaml"), "robot: bot", "robot: r2d2"),

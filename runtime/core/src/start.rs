@@ -46,6 +46,31 @@ impl Skill {
         }
     }
 
+    /// The middle of the start distribution nearest `current`: that demo's start (clamped
+    /// into the start region), where training trajectories are densest. Where to bring a
+    /// hand that is outside the distribution anyway; at its edge a model is least sure.
+    pub fn central_start(&self, objects: &[ObjectPose], current: &Pose) -> Option<Pose> {
+        let region = self.spec.augmentation.start.region;
+        (0..self.demos.len())
+            .filter_map(|index| self.demo_start(index, objects))
+            .map(|centre| match &region {
+                Some(region) => Pose {
+                    position: centre.position.zip_zip_map(
+                        &Vector3::from(region.min),
+                        &Vector3::from(region.max),
+                        |v, lo, hi| if lo <= hi { v.clamp(lo, hi) } else { lo },
+                    ),
+                    orientation: centre.orientation,
+                },
+                None => centre,
+            })
+            .min_by(|a, b| {
+                let cost =
+                    |p: &Pose| p.distance_m(current) + METRES_PER_RADIAN * p.angle_rad(current);
+                cost(a).total_cmp(&cost(b))
+            })
+    }
+
     /// The start pose nearest `current` among those augmentation draws from for these
     /// objects: the position clamped into the start region (or the jitter box around a
     /// demo's start), the orientation turned towards `current` by at most the jitter.

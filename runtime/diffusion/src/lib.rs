@@ -25,6 +25,6 @@ pub use data::{SkillConditioning, SkillMeta, SkillSource, TrainingSet};
 pub use error::DiffusionError;
 pub use model::{Conditioning, TemporalUnet};
 pub use rank::{Candidate, RankLimits, Ranked, Rejection, rank};
-pub use sample::DiffusionModel;
+pub use sample::{DiffusionModel, SampleOptions};
 pub use schedule::NoiseSchedule;
 pub use train::{EpochRecord, StopReason, TrainObserver, TrainOptions, TrainOutcome, train};

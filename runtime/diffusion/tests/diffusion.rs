@@ -247,6 +247,37 @@ fn ddim_with_the_same_seed_gives_the_same_trajectories() {
 }
 
 #[test]
+fn temperature_scales_the_starting_noise() {
+    use drom_diffusion::SampleOptions;
+    let (model, _) = untrained_model();
+    let objects = [ObjectPose {
+        position: [0.45, 0.0, 0.02],
+        yaw_rad: 0.2,
+    }];
+    let with = |temperature: f64| {
+        let options = SampleOptions {
+            ddim_steps: None,
+            temperature,
+        };
+        model.sample_with("reach", &embedding(1), &objects, &start(), 3, 7, &options)
+    };
+    let plain = model
+        .sample("reach", &embedding(1), &objects, &start(), 3, 7)
+        .unwrap();
+    assert_eq!(with(1.0).unwrap(), plain, "temperature 1 is plain sampling");
+    let cold = with(0.0).unwrap();
+    assert!(
+        cold.windows(2).all(|w| w[0] == w[1]),
+        "no noise, one trajectory"
+    );
+    assert_ne!(with(0.5).unwrap(), plain);
+    for bad in [-0.1, f64::NAN] {
+        let error = with(bad).unwrap_err().to_string();
+        assert!(error.contains("temperature"), "{error}");
+    }
+}
+
+#[test]
 fn inpainting_keeps_the_first_waypoint() {
     let (model, _) = untrained_model();
     let objects = [ObjectPose {

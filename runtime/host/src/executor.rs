@@ -193,24 +193,27 @@ impl RobotExecutor {
         Ok(())
     }
 
-    /// Brings the hand into the skill's start distribution (where its training
-    /// trajectories begin) when the previous call left it elsewhere: after a pick the hand
-    /// is wherever the cube was, turned with it, and a model conditioned on a start it
-    /// never saw samples motions that jump.
+    /// Brings the hand to the middle of the skill's start distribution (where its
+    /// training trajectories begin) when the previous call left it outside: after a pick
+    /// the hand is wherever the cube was, turned with it, and a model conditioned on a
+    /// start it never saw samples motions that jump. `starts`: the nearest start and the
+    /// central one.
     fn approach(
         &mut self,
         skill: &str,
-        target: Option<Pose>,
+        starts: Option<(Pose, Pose)>,
         start_in_anchor: bool,
     ) -> Result<Approach, String> {
         let from = pose_of(&self.state);
-        let Some(target) = target else {
+        let Some((nearest, target)) = starts else {
             return Ok(Approach::AsIs);
         };
-        let (distance_m, angle_rad) = (from.distance_m(&target), from.angle_rad(&target));
-        if distance_m <= APPROACH_TOLERANCE_M && angle_rad <= APPROACH_TOLERANCE_RAD {
+        if from.distance_m(&nearest) <= APPROACH_TOLERANCE_M
+            && from.angle_rad(&nearest) <= APPROACH_TOLERANCE_RAD
+        {
             return Ok(Approach::AsIs);
         }
+        let (distance_m, angle_rad) = (from.distance_m(&target), from.angle_rad(&target));
         // A skill that starts at its object with the gripper closed starts holding it (a
         // handle), and moving there would drag the object. The grasp is rigid, so the
         // motion planned from the demonstrated grasp, carried through the actual one,
@@ -252,6 +255,7 @@ impl RobotExecutor {
                 report.collisions.join(", ")
             ));
         }
+        tracing::debug!(skill, joints = ?self.state.joints, tcp = ?self.state.tcp, "at the skill's start");
         Ok(Approach::Moved(format!(
             "moved {:.1} cm and turned {:.0}° to the skill's start region{}; ",
             distance_m * 1e2,
@@ -308,8 +312,10 @@ impl RobotExecutor {
             .collect();
         let objects: Vec<ObjectPose> = slots.iter().map(|object| object.pose).collect();
         let start_in_anchor = skill.spec.augmentation.start.frame == StartFrame::Anchor;
-        let target = skill.nearest_start(&objects, &pose_of(&self.state));
-        let approach = self.approach(&call.skill, target, start_in_anchor)?;
+        let here = pose_of(&self.state);
+        let nearest = skill.nearest_start(&objects, &here);
+        let central = skill.central_start(&objects, &here);
+        let approach = self.approach(&call.skill, nearest.zip(central), start_in_anchor)?;
         let (candidates, approach) = match approach {
             Approach::AsIs => {
                 let start = Waypoint::from_pose(&pose_of(&self.state), self.gripper);
