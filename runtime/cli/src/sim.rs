@@ -135,7 +135,13 @@ pub fn diffusion_source(
         embeddings: BTreeMap::new(),
         temperature: None,
     };
+    // Every call of a run draws its own noise (a run of many requests would otherwise
+    // repeat one failure for every request that starts the same way), and the same
+    // sequence of calls draws the same noise.
+    let mut calls = 0u64;
     Box::new(move |call, scene, start| {
+        let seed = calls;
+        calls += 1;
         let skill = skills
             .iter()
             .find(|s| s.spec.id.0 == call.skill)
@@ -148,7 +154,7 @@ pub fn diffusion_source(
             .map(|object| object.pose)
             .collect();
         let sampled = generator
-            .candidates(skill, robot, &objects, start, n, call.step as u64)
+            .candidates(skill, robot, &objects, start, n, seed)
             .map_err(|e| format!("{e:#}"))?;
         if sampled.accepted.is_empty() {
             return Err(sampled.none_accepted());
