@@ -232,29 +232,12 @@ impl RobotExecutor {
         // A large turn on the way, tracked in Cartesian space, can leave the arm's elbow
         // and wrist wherever the turn took them; home is a posture every skill starts well
         // from.
-        let mut via_home = false;
-        if angle_rad > VIA_HOME_TURN_RAD {
+        let via_home = angle_rad > VIA_HOME_TURN_RAD;
+        if via_home {
             let home = self.robot.spec.home;
-            let report = self
-                .move_to(&home)
-                .map_err(|e| format!("going home before `{skill}`: {e}"))?;
-            if !report.collisions.is_empty() {
-                return Err(format!(
-                    "going home before `{skill}`, the arm hit {}",
-                    report.collisions.join(", ")
-                ));
-            }
-            via_home = true;
+            self.move_clear(&home, &format!("going home before `{skill}`"))?;
         }
-        let report = self
-            .move_to(&target)
-            .map_err(|e| format!("moving to the start of `{skill}`: {e}"))?;
-        if !report.collisions.is_empty() {
-            return Err(format!(
-                "moving to the start of `{skill}`, the arm hit {}",
-                report.collisions.join(", ")
-            ));
-        }
+        self.move_clear(&target, &format!("moving to the start of `{skill}`"))?;
         tracing::debug!(skill, joints = ?self.state.joints, tcp = ?self.state.tcp, "at the skill's start");
         Ok(Approach::Moved(format!(
             "moved {:.1} cm and turned {:.0}° to the skill's start region{}; ",
@@ -262,6 +245,19 @@ impl RobotExecutor {
             angle_rad.to_degrees(),
             if via_home { " by way of home" } else { "" }
         )))
+    }
+
+    /// [`move_to`](Self::move_to), refused as `doing` when the arm touched anything.
+    fn move_clear(&mut self, to: &Pose, doing: &str) -> Result<(), String> {
+        let report = self.move_to(to).map_err(|e| format!("{doing}: {e}"))?;
+        if report.collisions.is_empty() {
+            Ok(())
+        } else {
+            Err(format!(
+                "{doing}, the arm hit {}",
+                report.collisions.join(", ")
+            ))
+        }
     }
 
     /// A straight Cartesian move from the current pose, gripper unchanged, timed within the

@@ -87,15 +87,12 @@ fn assert_inside(skill: &drom_core::skill::Skill, cube: [f64; 4], start: &Pose) 
     );
 }
 
-#[test]
-fn a_hand_outside_the_skills_start_region_is_moved_into_it_first() {
-    let stack = skill("stack_cube");
-    let cube = [0.40, 0.0, 0.025, 30.0];
-    // 6 cm below stack_cube's start region, as a pick that lifted little leaves it.
-    let low = down([0.40, 0.05, 0.08]);
+/// Runs `stack_cube("red")` with the hand at `tcp`: the call's detail and the start the
+/// model was asked from.
+fn stack_from(stack: &drom_core::skill::Skill, tcp: [f64; 7], cube: [f64; 4]) -> (String, Pose) {
     let starts = Arc::new(Mutex::new(Vec::new()));
     let mut executor = RobotExecutor::new(
-        panda(low, cube),
+        panda(tcp, cube),
         vec![stack.clone()],
         recording_source(starts.clone()),
     )
@@ -104,8 +101,18 @@ fn a_hand_outside_the_skills_start_region_is_moved_into_it_first() {
     let outcome = executor
         .execute(&call("stack_cube", "red"), &scene)
         .unwrap();
-    assert!(outcome.detail.starts_with("moved"), "{}", outcome.detail);
     let start = starts.lock().unwrap()[0].pose();
+    (outcome.detail, start)
+}
+
+#[test]
+fn a_hand_outside_the_skills_start_region_is_moved_into_it_first() {
+    let stack = skill("stack_cube");
+    let cube = [0.40, 0.0, 0.025, 30.0];
+    // 6 cm below stack_cube's start region, as a pick that lifted little leaves it.
+    let low = down([0.40, 0.05, 0.08]);
+    let (detail, start) = stack_from(&stack, low, cube);
+    assert!(detail.starts_with("moved"), "{detail}");
     assert!(
         start.position.z >= 0.14 - 1e-3,
         "asked from z {}",
@@ -125,19 +132,8 @@ fn a_hand_inside_the_start_region_starts_where_it_is() {
     let demo_start = stack.demo_start(0, &[]).unwrap();
     let q = demo_start.orientation.quaternion();
     let tcp = [centre[0], centre[1], centre[2], q.i, q.j, q.k, q.w];
-    let starts = Arc::new(Mutex::new(Vec::new()));
-    let mut executor = RobotExecutor::new(
-        panda(tcp, cube),
-        vec![stack.clone()],
-        recording_source(starts.clone()),
-    )
-    .unwrap();
-    let scene = executor.scene();
-    let outcome = executor
-        .execute(&call("stack_cube", "red"), &scene)
-        .unwrap();
-    assert!(!outcome.detail.contains("moved"), "{}", outcome.detail);
-    let start = starts.lock().unwrap()[0].pose();
+    let (detail, start) = stack_from(&stack, tcp, cube);
+    assert!(!detail.contains("moved"), "{detail}");
     assert!(
         start.distance_m(&Pose::from_xyz_quat(
             [tcp[0], tcp[1], tcp[2]],
