@@ -1181,8 +1181,8 @@ pub struct EvalTasksArgs {
     model: ModelArgs,
 }
 
-/// The router's single skill call, when it can run alone here: every argument found and
-/// its requirements met in `world`. Otherwise the planner decides: the router knows
+/// The router's single skill call, when it can run alone here: every argument found, of
+/// the kind its slot takes, and its requirements met in `world`. Otherwise the planner decides: the router knows
 /// words, not state, and "put the red cube in the drawer" routes to place_in_drawer,
 /// which needs the cube in the hand and the drawer open.
 fn runnable_step(classified: &Classified, world: &World) -> Option<PlanStep> {
@@ -1200,8 +1200,10 @@ fn runnable_step(classified: &Classified, world: &World) -> Option<PlanStep> {
         action: skill.clone(),
         object: found.into_iter().next(),
     };
-    drom_planner::semantics::check(world, std::slice::from_ref(&step))
-        .is_ok()
+    // The words may name an object of the wrong kind ("… in the drawer" for a cube).
+    let item = drom_core::plan::PlanItem::Step(step.clone());
+    let valid = world.validate(std::slice::from_ref(&item)).is_ok();
+    (valid && drom_planner::semantics::check(world, std::slice::from_ref(&step)).is_ok())
         .then_some(step)
 }
 
