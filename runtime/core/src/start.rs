@@ -46,29 +46,28 @@ impl Skill {
         }
     }
 
+    /// Every demo's start for these objects (see [`demo_start`](Self::demo_start)).
+    fn demo_starts<'a>(&'a self, objects: &'a [ObjectPose]) -> impl Iterator<Item = Pose> + 'a {
+        (0..self.demos.len()).filter_map(move |index| self.demo_start(index, objects))
+    }
+
     /// The middle of the start distribution nearest `current`: that demo's start (clamped
     /// into the start region), where training trajectories are densest. Where to bring a
     /// hand that is outside the distribution anyway; at its edge a model is least sure.
     pub fn central_start(&self, objects: &[ObjectPose], current: &Pose) -> Option<Pose> {
         let region = self.spec.augmentation.start.region;
-        (0..self.demos.len())
-            .filter_map(|index| self.demo_start(index, objects))
-            .map(|centre| match &region {
-                Some(region) => Pose {
-                    position: centre.position.zip_zip_map(
-                        &Vector3::from(region.min),
-                        &Vector3::from(region.max),
-                        |v, lo, hi| if lo <= hi { v.clamp(lo, hi) } else { lo },
-                    ),
-                    orientation: centre.orientation,
-                },
-                None => centre,
-            })
-            .min_by(|a, b| {
-                let cost =
-                    |p: &Pose| p.distance_m(current) + METRES_PER_RADIAN * p.angle_rad(current);
-                cost(a).total_cmp(&cost(b))
-            })
+        let centres = self.demo_starts(objects).map(|centre| match &region {
+            Some(region) => Pose {
+                position: clamp(
+                    &centre.position,
+                    &Vector3::from(region.min),
+                    &Vector3::from(region.max),
+                ),
+                orientation: centre.orientation,
+            },
+            None => centre,
+        });
+        closest(current, centres)
     }
 
     /// The start pose nearest `current` among those augmentation draws from for these
@@ -78,37 +77,43 @@ impl Skill {
     /// can be placed (objects missing a slot).
     pub fn nearest_start(&self, objects: &[ObjectPose], current: &Pose) -> Option<Pose> {
         let settings = &self.spec.augmentation.start;
-        (0..self.demos.len())
-            .filter_map(|index| self.demo_start(index, objects))
-            .map(|centre| {
-                let (low, high) = match &settings.region {
-                    Some(region) => (Vector3::from(region.min), Vector3::from(region.max)),
-                    None => {
-                        let j = Vector3::repeat(settings.jitter_m);
-                        (centre.position - j, centre.position + j)
-                    }
-                };
-                let position = current.position.zip_zip_map(&low, &high, |v, lo, hi| {
-                    if lo <= hi { v.clamp(lo, hi) } else { lo }
-                });
-                // Augmentation turns the demo's orientation by a rotation of at most the
-                // jitter, applied on the left; keep that rotation's axis, cap its angle.
-                let offset = current.orientation * centre.orientation.inverse();
-                let capped = match offset.axis_angle() {
-                    Some((axis, angle)) if angle > settings.jitter_rad => {
-                        UnitQuaternion::from_axis_angle(&axis, settings.jitter_rad)
-                    }
-                    _ => offset,
-                };
-                Pose {
-                    position,
-                    orientation: capped * centre.orientation,
+        let inside = self.demo_starts(objects).map(|centre| {
+            let (low, high) = match &settings.region {
+                Some(region) => (Vector3::from(region.min), Vector3::from(region.max)),
+                None => {
+                    let j = Vector3::repeat(settings.jitter_m);
+                    (centre.position - j, centre.position + j)
                 }
-            })
-            .min_by(|a, b| {
-                let cost =
-                    |p: &Pose| p.distance_m(current) + METRES_PER_RADIAN * p.angle_rad(current);
-                cost(a).total_cmp(&cost(b))
-            })
+            };
+            // Augmentation turns the demo's orientation by a rotation of at most the
+            // jitter, applied on the left; keep that rotation's axis, cap its angle.
+            let offset = current.orientation * centre.orientation.inverse();
+            let capped = match offset.axis_angle() {
+                Some((axis, angle)) if angle > settings.jitter_rad => {
+                    UnitQuaternion::from_axis_angle(&axis, settings.jitter_rad)
+                }
+                _ => offset,
+            };
+            Pose {
+                position: clamp(&current.position, &low, &high),
+                orientation: capped * centre.orientation,
+            }
+        });
+        closest(current, inside)
     }
+}
+
+/// `v` clamped into the box `[low, high]` per axis (an empty interval gives its low end).
+fn clamp(v: &Vector3<f64>, low: &Vector3<f64>, high: &Vector3<f64>) -> Vector3<f64> {
+    v.zip_zip_map(
+        low,
+        high,
+        |v, lo, hi| if lo <= hi { v.clamp(lo, hi) } else { lo },
+    )
+}
+
+/// The pose nearest `current`, orientation weighed at [`METRES_PER_RADIAN`].
+fn closest(current: &Pose, poses: impl Iterator<Item = Pose>) -> Option<Pose> {
+    let cost = |p: &Pose| p.distance_m(current) + METRES_PER_RADIAN * p.angle_rad(current);
+    poses.min_by(|a, b| cost(a).total_cmp(&cost(b)))
 }

@@ -23,10 +23,9 @@ const VIA_HOME_TURN_RAD: f64 = 45.0 * std::f64::consts::PI / 180.0;
 
 /// What happens before a call asks for candidates.
 enum Approach {
-    /// The hand is inside the skill's start distribution.
-    AsIs,
-    /// The hand was moved into it; what was done.
-    Moved(String),
+    /// Plan from where the hand now is (inside the skill's start distribution, or moved
+    /// there); what was done, for the call's detail.
+    FromHere(String),
     /// The hand holds the object the skill starts at, off the demonstrated grasp: plan
     /// from `nominal` and carry every waypoint through `grasp_offset` (nominal → actual
     /// hand pose, in the hand's frame).
@@ -206,12 +205,12 @@ impl RobotExecutor {
     ) -> Result<Approach, String> {
         let from = pose_of(&self.state);
         let Some((nearest, target)) = starts else {
-            return Ok(Approach::AsIs);
+            return Ok(Approach::FromHere(String::new()));
         };
         if from.distance_m(&nearest) <= APPROACH_TOLERANCE_M
             && from.angle_rad(&nearest) <= APPROACH_TOLERANCE_RAD
         {
-            return Ok(Approach::AsIs);
+            return Ok(Approach::FromHere(String::new()));
         }
         let (distance_m, angle_rad) = (from.distance_m(&target), from.angle_rad(&target));
         // A skill that starts at its object with the gripper closed starts holding it (a
@@ -239,7 +238,7 @@ impl RobotExecutor {
         }
         self.move_clear(&target, &format!("moving to the start of `{skill}`"))?;
         tracing::debug!(skill, joints = ?self.state.joints, tcp = ?self.state.tcp, "at the skill's start");
-        Ok(Approach::Moved(format!(
+        Ok(Approach::FromHere(format!(
             "moved {:.1} cm and turned {:.0}° to the skill's start region{}; ",
             distance_m * 1e2,
             angle_rad.to_degrees(),
@@ -313,11 +312,7 @@ impl RobotExecutor {
         let central = skill.central_start(&objects, &here);
         let approach = self.approach(&call.skill, nearest.zip(central), start_in_anchor)?;
         let (candidates, approach) = match approach {
-            Approach::AsIs => {
-                let start = Waypoint::from_pose(&pose_of(&self.state), self.gripper);
-                ((self.source)(call, scene, &start)?, String::new())
-            }
-            Approach::Moved(detail) => {
+            Approach::FromHere(detail) => {
                 let start = Waypoint::from_pose(&pose_of(&self.state), self.gripper);
                 ((self.source)(call, scene, &start)?, detail)
             }
