@@ -42,6 +42,14 @@ pub struct ChainJoint {
     pub max_velocity: f64,
 }
 
+fn limits_note(at_limit: &[String]) -> String {
+    if at_limit.is_empty() {
+        String::new()
+    } else {
+        format!("; at its limit: {}", at_limit.join(", "))
+    }
+}
+
 /// A serial chain of revolute joints from base link to TCP.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Chain {
@@ -57,7 +65,8 @@ pub struct Chain {
 pub enum Infeasible {
     /// No joint configuration within limits reaches the pose.
     #[error(
-        "waypoint {waypoint}: unreachable (closest {position_error_mm:.1} mm, {orientation_error_deg:.1}° away)"
+        "waypoint {waypoint}: unreachable (closest {position_error_mm:.1} mm, {orientation_error_deg:.1}° away{})",
+        limits_note(.at_limit)
     )]
     Unreachable {
         /// Waypoint index.
@@ -66,6 +75,8 @@ pub enum Infeasible {
         position_error_mm: f64,
         /// Remaining orientation error, degrees.
         orientation_error_deg: f64,
+        /// Joints the closest configuration holds at a limit: usually why it stops short.
+        at_limit: Vec<String>,
     },
     /// A joint would move faster than allowed.
     #[error("waypoints {waypoint}..{}: joint `{joint}` at {speed:.2} rad/s, limit {limit:.2} rad/s", .waypoint + 1)]
@@ -220,6 +231,16 @@ impl Chain {
                 .all(|(joint, &value)| value >= joint.lower - 1e-9 && value <= joint.upper + 1e-9)
     }
 
+    /// The joints of `q` within 0.01 rad of a limit.
+    pub fn at_limit(&self, q: &[f64]) -> Vec<String> {
+        self.joints
+            .iter()
+            .zip(q)
+            .filter(|(joint, value)| **value <= joint.lower + 0.01 || **value >= joint.upper - 0.01)
+            .map(|(joint, _)| joint.name.clone())
+            .collect()
+    }
+
     /// The TCP pose at `q`.
     pub fn forward(&self, q: &[f64]) -> Pose {
         to_pose(&self.forward_frames(q).1)
@@ -256,9 +277,10 @@ impl Chain {
     /// Solves IK for `target` starting at `seed`: damped least squares with joint limits,
     /// then restarts from deterministic pseudo-random seeds. Returns the joints and the
     /// remaining (position m, orientation rad) error of the best attempt on failure.
-    pub fn inverse(&self, target: &Pose, seed: &[f64]) -> Result<Vec<f64>, (f64, f64)> {
+    #[allow(clippy::type_complexity)]
+    pub fn inverse(&self, target: &Pose, seed: &[f64]) -> Result<Vec<f64>, (Vec<f64>, (f64, f64))> {
         let target = to_isometry(target);
-        let mut best = (f64::INFINITY, f64::INFINITY);
+        let mut best = (Vec::new(), (f64::INFINITY, f64::INFINITY));
         let mut rng = SplitMix64(0x5eed_d00d);
         let mut start = if seed.len() == self.dof() {
             seed.to_vec()
@@ -268,9 +290,9 @@ impl Chain {
         for attempt in 0..12 {
             match self.solve_from(&target, start.clone()) {
                 Ok(q) => return Ok(q),
-                Err((_, errors)) => {
-                    if errors.0 + 0.1 * errors.1 < best.0 + 0.1 * best.1 {
-                        best = errors;
+                Err((q, errors)) => {
+                    if errors.0 + 0.1 * errors.1 < best.1.0 + 0.1 * best.1.1 {
+                        best = (q, errors);
                     }
                 }
             }
@@ -364,14 +386,18 @@ impl Chain {
                     {
                         Ok(q)
                     }
-                    Err((_, errors)) => Err(errors),
+                    Err(failure) => Err(failure),
                 },
             };
-            let q = solved.map_err(|(position, orientation)| Infeasible::Unreachable {
-                waypoint,
-                position_error_mm: position * 1e3,
-                orientation_error_deg: orientation.to_degrees(),
-            })?;
+            let q =
+                solved.map_err(
+                    |(closest, (position, orientation))| Infeasible::Unreachable {
+                        waypoint,
+                        position_error_mm: position * 1e3,
+                        orientation_error_deg: orientation.to_degrees(),
+                        at_limit: self.at_limit(&closest),
+                    },
+                )?;
             if let (Some(previous), Some(&t1)) = (solutions.last(), times_s.get(waypoint))
                 && waypoint > 0
             {

@@ -116,6 +116,27 @@ fn an_unreachable_pose_is_an_error_with_the_distance() {
 }
 
 #[test]
+fn an_unreachable_error_names_the_joints_at_their_limits() {
+    let robot = robot("panda");
+    let chain = chain(&robot);
+    let mut q = chain.mid_range();
+    assert!(chain.at_limit(&q).is_empty());
+    q[3] = chain.joints[3].upper;
+    q[5] = chain.joints[5].lower + 0.005;
+    assert_eq!(chain.at_limit(&q), vec!["panda_joint4", "panda_joint6"]);
+    let error = Infeasible::Unreachable {
+        waypoint: 16,
+        position_error_mm: 8.1,
+        orientation_error_deg: 0.8,
+        at_limit: chain.at_limit(&q),
+    };
+    assert_eq!(
+        error.to_string(),
+        "waypoint 16: unreachable (closest 8.1 mm, 0.8° away; at its limit: panda_joint4, panda_joint6)"
+    );
+}
+
+#[test]
 fn a_move_too_fast_for_the_joints_is_refused() {
     let robot = robot("panda");
     let chain = chain(&robot);
