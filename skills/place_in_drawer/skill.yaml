@@ -21,9 +21,10 @@ augmentation:
   start:
     jitter_m: 0.0
     jitter_deg: 8.0
-    # Where the hand is after a pick; nearer the base a Panda pointing down runs out of reach.
+    # Where the hand is after a pick, in front of the open drawer: nearer the base a Panda
+    # pointing down runs out of reach; farther out the cube meets the drawer's front panel.
     region:
-      x: [0.25, 0.5]
+      x: [0.30, 0.38]
       y: [-0.1, 0.1]
       z: [0.14, 0.22]
 # Symbolic semantics for the planner: what must hold before, what holds after.

@@ -258,12 +258,15 @@ pub fn all() -> Vec<Recipe> {
         Recipe {
             skill: "place_in_drawer",
             demos: vec![DemoRecipe {
-                note: "holding a cube; carried over the open drawer, lowered inside and released",
+                note: "holding a cube; raised in front of the open drawer, carried over its front panel, lowered inside and released",
                 objects: vec![("drawer", object(dx, dy, dz, dyaw))],
-                start: Start::Base(pose([0.30, 0.0, 0.20], down(0.0))),
+                start: Start::Base(pose([0.32, 0.0, 0.18], down(0.0))),
                 initial_gripper: CLOSED,
                 keys: vec![
-                    key([0.07, 0.0, 0.15], down(180.0), 2.0, 0.2).via().arc(0.1),
+                    // The open drawer's front panel stands 9 cm above its handle: the cube
+                    // rises in front of it before crossing, so a low start cannot cut through.
+                    key([0.24, 0.0, 0.16], down(180.0), 1.4, 0.1).via(),
+                    key([0.07, 0.0, 0.15], down(180.0), 1.4, 0.2).via(),
                     key([0.07, 0.0, -0.04], down(180.0), 1.2, 0.6).grip(OPEN),
                     key([0.07, 0.0, 0.15], down(180.0), 1.0, 0.2),
                 ],
