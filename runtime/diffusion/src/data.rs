@@ -67,6 +67,17 @@ impl TrainingSet {
         manifest: &Manifest,
         conditioning: Vec<SkillConditioning>,
     ) -> Result<TrainingSet, DiffusionError> {
+        TrainingSet::with_normalizer(dataset, manifest, conditioning, None)
+    }
+
+    /// As [`new`](Self::new), normalised with `normalizer` when one is given: a model
+    /// fine-tuned from a checkpoint must see data scaled as it was trained.
+    pub fn with_normalizer(
+        dataset: &Dataset,
+        manifest: &Manifest,
+        conditioning: Vec<SkillConditioning>,
+        normalizer: Option<Normalizer>,
+    ) -> Result<TrainingSet, DiffusionError> {
         let skills = manifest
             .skills
             .iter()
@@ -76,11 +87,12 @@ impl TrainingSet {
                 objects: s.entry.objects.clone(),
             })
             .collect();
-        TrainingSet::from_parts(
+        TrainingSet::build(
             dataset,
             skills,
             conditioning,
             manifest.skill_set_hash.clone(),
+            normalizer,
         )
     }
 
@@ -90,6 +102,16 @@ impl TrainingSet {
         sources: Vec<SkillSource>,
         conditioning: Vec<SkillConditioning>,
         skill_set_hash: String,
+    ) -> Result<TrainingSet, DiffusionError> {
+        TrainingSet::build(dataset, sources, conditioning, skill_set_hash, None)
+    }
+
+    fn build(
+        dataset: &Dataset,
+        sources: Vec<SkillSource>,
+        conditioning: Vec<SkillConditioning>,
+        skill_set_hash: String,
+        normalizer: Option<Normalizer>,
     ) -> Result<TrainingSet, DiffusionError> {
         let bad = |m: String| Err(DiffusionError::Dataset(m));
         if dataset.n == 0 {
@@ -140,12 +162,21 @@ impl TrainingSet {
             }
         }
         let (h, k) = (dataset.horizon, dataset.n_objects);
-        let normalizer = Normalizer::fit(
-            &dataset.trajectories,
-            STATE_DIM,
-            &dataset.context,
-            &dataset.context_mask,
-        );
+        let normalizer = match normalizer {
+            Some(given) if given.dim() == STATE_DIM => given,
+            Some(given) => {
+                return bad(format!(
+                    "the given normalisation is for {}-d waypoints, the data are {STATE_DIM}-d",
+                    given.dim()
+                ));
+            }
+            None => Normalizer::fit(
+                &dataset.trajectories,
+                STATE_DIM,
+                &dataset.context,
+                &dataset.context_mask,
+            ),
+        };
         let mut trajectories = dataset.trajectories.clone();
         normalizer.normalize_waypoints(&mut trajectories);
         let mut objects = Vec::with_capacity(dataset.n * k * OBJECT_FEATURES);

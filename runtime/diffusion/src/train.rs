@@ -53,6 +53,9 @@ pub struct TrainOptions {
     /// Stop after this much wall time (checked after each step).
     pub time_budget: Option<Duration>,
     pub resume: Option<ResumeState>,
+    /// Weights to start from with a fresh optimiser and history (fine-tuning); ignored
+    /// when resuming.
+    pub init: Option<TemporalUnet>,
 }
 
 /// Why training stopped.
@@ -124,10 +127,13 @@ pub fn train(
             (state.model.fork(&device).train(), optimizer, state.history)
         }
         None => (
-            {
-                // Weight initialisation draws from the backend's generator: seed it too.
-                device.seed(train_cfg.seed);
-                TemporalUnet::new(&config.model, &device)
+            match options.init {
+                Some(model) => model.fork(&device).train(),
+                None => {
+                    // Weight initialisation draws from the backend's generator: seed it too.
+                    device.seed(train_cfg.seed);
+                    TemporalUnet::new(&config.model, &device)
+                }
             },
             adam(train_cfg),
             Vec::new(),

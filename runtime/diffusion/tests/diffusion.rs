@@ -193,6 +193,7 @@ fn training_overfits_four_trajectories() {
         device: device(),
         time_budget: None,
         resume: None,
+        init: None,
     };
     let outcome = train(&set, &config, options, &mut Quiet).unwrap();
     let losses: Vec<f64> = outcome.history.iter().map(|r| r.train_loss).collect();
@@ -331,6 +332,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         device: device(),
         time_budget: None,
         resume: None,
+        init: None,
     };
     let outcome = train(&set, &config, options, &mut Quiet).unwrap();
     let dir = tempfile::tempdir().unwrap();
@@ -368,6 +370,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         device: device(),
         time_budget: None,
         resume: Some(state),
+        init: None,
     };
     let resumed = train(&set, &config, options, &mut Quiet).unwrap();
     let epochs: Vec<usize> = resumed.history.iter().map(|r| r.epoch).collect();
@@ -378,6 +381,25 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         "{:?}",
         resumed.history
     );
+
+    // Fine-tuning starts from the given weights with a history of its own: at a learning
+    // rate too small to move a weight, it gives back exactly the checkpoint's samples.
+    let (weights, _) = checkpoint::load(dir.path(), &device()).unwrap();
+    config.train.epochs = 1;
+    config.train.learning_rate = 1e-30;
+    let options = TrainOptions {
+        device: device(),
+        time_budget: None,
+        resume: None,
+        init: Some(weights),
+    };
+    let tuned = train(&set, &config, options, &mut Quiet).unwrap();
+    assert_eq!(tuned.history.len(), 1);
+    let tuned = DiffusionModel::new(tuned.model, manifest.clone(), device());
+    let c = tuned
+        .sample("reach", &embedding(2), &objects, &start(), 2, 3)
+        .unwrap();
+    assert_eq!(a, c);
 }
 
 #[test]
@@ -422,6 +444,7 @@ fn a_diverging_run_stops_with_an_error() {
         device: device(),
         time_budget: None,
         resume: None,
+        init: None,
     };
     match train(&set, &config, options, &mut Quiet) {
         Err(DiffusionError::NonFiniteLoss { .. }) => {}
