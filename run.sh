@@ -151,7 +151,7 @@ demo() {
     local drom="$CARGO_TARGET_DIR/release/drom"
     say "validating skill folders"
     "$drom" skills
-    say "augmenting demos into datasets (cached in $DROM_HOME/datasets)"
+    say "augmenting demos into datasets, simulated skills replayed in MuJoCo and failures dropped (cached in $DROM_HOME/datasets)"
     "$drom" augment
     say "plotting each skill"
     for dir in skills/*/; do
@@ -175,7 +175,7 @@ demo() {
     say "generating 10 candidates for two skills"
     "$drom" generate --skill pick_cube --object 0.35,0.05,0.02,30 --n 10 || true
     "$drom" generate --skill stack_cube --object 0.4,0.08,0.0,15 --n 10 || true
-    say "replaying DMP-augmented trajectories in MuJoCo (the augmentation's validation by replay)"
+    say "replaying a fresh draw of DMP-augmented trajectories in MuJoCo (what the augmentation's replay drops)"
     "$drom" eval sim --source dmp --rollouts 10 --seeds 1 || true
     say "each Panda skill alone in MuJoCo with the diffusion model (drom eval sim)"
     "$drom" eval sim --rollouts 5 --seeds 1 || true

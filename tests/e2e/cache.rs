@@ -142,3 +142,130 @@ fn a_broken_skill_does_not_stop_the_others_from_augmenting() {
     assert_eq!(outcome(&report, "pick_cube"), "generated");
     assert!(matches!(report.combined, Combined::Written));
 }
+
+/// Rejects every other trajectory of the skills it covers, as a simulator replay would
+/// reject those that fail.
+struct EveryOther {
+    covers: &'static str,
+    reject_all: bool,
+}
+
+impl drom_dataset::Replay for EveryOther {
+    fn tag(&self, skill: &drom_core::skill::Skill) -> Option<String> {
+        (skill.spec.id.0 == self.covers).then(|| "every-other-v1".to_string())
+    }
+
+    fn replay(
+        &self,
+        _skill: &drom_core::skill::Skill,
+        samples: &drom_dmp::SkillSamples,
+    ) -> Result<Vec<Option<String>>, String> {
+        Ok((0..samples.trajectories.len())
+            .map(|i| (self.reject_all || i % 2 == 1).then(|| "collision".to_string()))
+            .collect())
+    }
+}
+
+fn run_replayed(skills_dir: &std::path::Path, cache: &Cache, replay: &EveryOther) -> BuildReport {
+    let robots = load_robots(&root().join("robots"));
+    let skills = load_skills(skills_dir, &robots);
+    drom_dataset::build_with(
+        &skills,
+        &robots,
+        cache,
+        &BuildOptions {
+            seed: 7,
+            horizon: 64,
+            only: vec![],
+        },
+        Some(replay),
+        &|_| {},
+    )
+}
+
+#[test]
+fn a_replay_keeps_only_the_trajectories_it_passes_and_counts_the_others() {
+    let skills = tempfile::tempdir().unwrap();
+    let home = tempfile::tempdir().unwrap();
+    copy_skills(skills.path(), &["pick_cube", "stack_cube"]);
+    let cache = Cache::new(home.path());
+    let plain = run(skills.path(), &cache, 7);
+    assert_eq!(plain.n_generated(), 2);
+    let plain_stack = read_dataset(&cache.dataset_path()).unwrap();
+
+    let replay = EveryOther {
+        covers: "stack_cube",
+        reject_all: false,
+    };
+    let replayed = run_replayed(skills.path(), &cache, &replay);
+    // Only the covered skill is rebuilt; the other's entry serves both kinds of build.
+    assert_eq!(outcome(&replayed, "stack_cube"), "generated");
+    assert_eq!(outcome(&replayed, "pick_cube"), "cached");
+    let entry = replayed
+        .skills
+        .iter()
+        .find(|s| s.skill == "stack_cube")
+        .and_then(|s| s.manifest.clone())
+        .unwrap();
+    assert_eq!(entry.n_trajectories, 150);
+    assert_eq!(
+        entry.replay_failures,
+        Some([("collision".to_string(), 150)].into_iter().collect())
+    );
+    let dataset = read_dataset(&cache.dataset_path()).unwrap();
+    assert_eq!(dataset.n, 450);
+    // The kept rows are the even ones of the unreplayed entry, in order.
+    let row = 64 * 8;
+    let stack_index = 1;
+    let plain_rows: Vec<&[f32]> = plain_stack
+        .trajectories
+        .chunks(row)
+        .zip(&plain_stack.skill_index)
+        .filter(|(_, i)| **i == stack_index)
+        .map(|(r, _)| r)
+        .collect();
+    let kept_rows: Vec<&[f32]> = dataset
+        .trajectories
+        .chunks(row)
+        .zip(&dataset.skill_index)
+        .filter(|(_, i)| **i == stack_index)
+        .map(|(r, _)| r)
+        .collect();
+    assert_eq!(kept_rows.len(), 150);
+    for (k, kept) in kept_rows.iter().enumerate() {
+        assert_eq!(*kept, plain_rows[2 * k], "row {k}");
+    }
+
+    // Both kinds of entry stay in the cache: switching back needs no rebuild.
+    let again = run(skills.path(), &cache, 7);
+    assert_eq!((again.n_generated(), again.n_cached()), (0, 2));
+    assert_eq!(read_dataset(&cache.dataset_path()).unwrap().n, 600);
+}
+
+#[test]
+fn a_replay_that_rejects_everything_fails_that_skill_with_its_reasons() {
+    let skills = tempfile::tempdir().unwrap();
+    let home = tempfile::tempdir().unwrap();
+    copy_skills(skills.path(), &["pick_cube", "stack_cube"]);
+    let cache = Cache::new(home.path());
+    let replay = EveryOther {
+        covers: "pick_cube",
+        reject_all: true,
+    };
+    let report = run_replayed(skills.path(), &cache, &replay);
+    assert_eq!(outcome(&report, "stack_cube"), "generated");
+    let failed = report
+        .skills
+        .iter()
+        .find(|s| s.skill == "pick_cube")
+        .unwrap();
+    let SkillOutcome::Failed(error) = &failed.outcome else {
+        panic!("pick_cube should fail, got {:?}", failed.outcome);
+    };
+    let text = error.to_string();
+    assert!(
+        text.contains("pick_cube") && text.contains("collision"),
+        "{text}"
+    );
+    assert!(matches!(report.combined, Combined::Skipped(_)));
+}

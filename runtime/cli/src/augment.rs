@@ -2,7 +2,7 @@ use std::process::ExitCode;
 use std::sync::Mutex;
 
 use drom_core::DEFAULT_HORIZON;
-use drom_dataset::{BuildOptions, Cache, Combined, SkillOutcome, build, drom_home};
+use drom_dataset::{BuildOptions, Cache, Combined, SkillOutcome, build_with, drom_home};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
@@ -20,6 +20,10 @@ pub struct Args {
     /// Waypoints per trajectory.
     #[arg(long, default_value_t = DEFAULT_HORIZON)]
     horizon: usize,
+    /// Keep trajectories of simulated skills without replaying them in the simulator
+    /// (faster; the dataset then holds what the paper's validation would drop).
+    #[arg(long)]
+    no_replay: bool,
 }
 
 pub fn run(cli: &Cli, args: &Args) -> anyhow::Result<ExitCode> {
@@ -60,13 +64,24 @@ pub fn run(cli: &Cli, args: &Args) -> anyhow::Result<ExitCode> {
         horizon: args.horizon,
         only: args.only.clone(),
     };
-    let report = build(&loaded.skills, &loaded.robots, &cache, &options, &|r| {
-        if let Ok(mut last) = last.lock() {
-            *last = r.skill.clone();
-            bar.set_message(last.clone());
-        }
-        bar.inc(1);
-    });
+    let replay = crate::sim::SimReplay {
+        robots: &loaded.robots,
+    };
+    let replay: Option<&dyn drom_dataset::Replay> = (!args.no_replay).then_some(&replay as _);
+    let report = build_with(
+        &loaded.skills,
+        &loaded.robots,
+        &cache,
+        &options,
+        replay,
+        &|r| {
+            if let Ok(mut last) = last.lock() {
+                *last = r.skill.clone();
+                bar.set_message(last.clone());
+            }
+            bar.inc(1);
+        },
+    );
     bar.finish_and_clear();
 
     let failed = report.n_failed() > 0 || n_errors(&loaded) > 0;
@@ -99,19 +114,28 @@ pub fn run(cli: &Cli, args: &Args) -> anyhow::Result<ExitCode> {
         );
     } else {
         println!(
-            "{:<16} {:>5} {:>9} {:>8} {:>8}  status",
-            "skill", "demos", "generated", "rejected", "time"
+            "{:<16} {:>5} {:>9} {:>8} {:>11} {:>8}  status",
+            "skill", "demos", "generated", "rejected", "replay fail", "time"
         );
+        let mut replay_notes = Vec::new();
         let mut total = 0;
         for s in &report.skills {
-            let (demos, n, rejected, time) = match &s.manifest {
+            let (demos, n, rejected, replay, time) = match &s.manifest {
                 Some(m) => (
                     m.demos.len().to_string(),
                     m.n_trajectories.to_string(),
                     m.rejected.total().to_string(),
+                    m.replay_failures.as_ref().map_or("-".to_string(), |f| {
+                        if !f.is_empty() {
+                            let parts: Vec<String> =
+                                f.iter().map(|(c, n)| format!("{n} {c}")).collect();
+                            replay_notes.push(format!("{}: {}", s.skill, parts.join(", ")));
+                        }
+                        f.values().sum::<usize>().to_string()
+                    }),
                     format!("{:.2}s", m.elapsed_s),
                 ),
-                None => ("-".into(), "-".into(), "-".into(), "-".into()),
+                None => ("-".into(), "-".into(), "-".into(), "-".into(), "-".into()),
             };
             let status = match &s.outcome {
                 SkillOutcome::Generated => "generated".to_string(),
@@ -123,9 +147,12 @@ pub fn run(cli: &Cli, args: &Args) -> anyhow::Result<ExitCode> {
                 total += s.manifest.as_ref().map(|m| m.n_trajectories).unwrap_or(0);
             }
             println!(
-                "{:<16} {:>5} {:>9} {:>8} {:>8}  {status}",
-                s.skill, demos, n, rejected, time
+                "{:<16} {:>5} {:>9} {:>8} {:>11} {:>8}  {status}",
+                s.skill, demos, n, rejected, replay, time
             );
+        }
+        for note in &replay_notes {
+            println!("dropped by the simulator replay: {note}");
         }
         println!(
             "{} skills generated ({total} trajectories), {} cached, {} failed in {:.2}s",

@@ -10,7 +10,7 @@ use anyhow::{Context, anyhow, bail};
 use burn::prelude::Device;
 use drom_core::skill::Skill;
 use drom_core::{DEFAULT_HORIZON, ObjectPose, Pose, Waypoint};
-use drom_dataset::{BuildOptions, Cache, Manifest, build, drom_home, read_dataset};
+use drom_dataset::{BuildOptions, Cache, Manifest, build_with, drom_home, read_dataset};
 use drom_diffusion::checkpoint::{self, CHECKPOINT_FORMAT, CheckpointManifest};
 use drom_diffusion::eval::{CaseResult, SkillReport, evaluate_case, summarize};
 use drom_diffusion::{
@@ -79,6 +79,17 @@ pub struct TrainArgs {
     /// Augmentation seed of the datasets (as `drom augment --seed`).
     #[arg(long, default_value_t = 7)]
     data_seed: u64,
+    /// Build missing datasets without the simulator replay (as `drom augment --no-replay`).
+    #[arg(long)]
+    no_replay: bool,
+    /// Start from this checkpoint's weights, config and normalisation on the current
+    /// datasets, with a fresh optimiser and schedule: fine-tuning after skills changed,
+    /// where `--resume` refuses.
+    #[arg(long, value_name = "DIR", conflicts_with_all = ["resume", "config"])]
+    init_from: Option<PathBuf>,
+    /// Peak learning rate (overrides the config or the resumed run's).
+    #[arg(long)]
+    learning_rate: Option<f64>,
 }
 
 pub fn parse_duration(text: &str) -> Result<Duration, String> {
@@ -197,7 +208,10 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let dir = args.model.dir();
     let device = args.model.device()?;
     let cache = Cache::new(drom_home());
-    let report = build(
+    let replay = crate::sim::SimReplay {
+        robots: &loaded.robots,
+    };
+    let report = build_with(
         &loaded.skills,
         &loaded.robots,
         &cache,
@@ -206,6 +220,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
             horizon: DEFAULT_HORIZON,
             only: Vec::new(),
         },
+        (!args.no_replay).then_some(&replay as &dyn drom_dataset::Replay),
         &|_| {},
     );
     if report.n_failed() > 0 {
@@ -217,7 +232,25 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let dataset = read_dataset(&cache.dataset_path())?;
     let manifest = read_manifest(&cache.manifest_path())?;
 
-    let (mut config, resume) = if args.resume {
+    let mut init = None;
+    let (mut config, resume) = if let Some(from) = &args.init_from {
+        let (model, previous) = checkpoint::load(from, &device)
+            .with_context(|| format!("cannot start from {}", from.display()))?;
+        if previous.config.model.max_objects != dataset.n_objects
+            || previous.config.model.horizon != dataset.horizon
+        {
+            bail!(
+                "{} was trained on {} objects × {} waypoints, the datasets hold {} × {}; train anew",
+                from.display(),
+                previous.config.model.max_objects,
+                previous.config.model.horizon,
+                dataset.n_objects,
+                dataset.horizon
+            );
+        }
+        init = Some((model, previous.normalizer));
+        (previous.config, None)
+    } else if args.resume {
         let (state, previous) = checkpoint::load_resume(&dir, &device)
             .with_context(|| format!("cannot resume from {}", dir.display()))?;
         if previous.skill_set_hash != manifest.skill_set_hash {
@@ -246,8 +279,15 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     if let Some(seed) = args.seed {
         config.train.seed = seed;
     }
+    if let Some(rate) = args.learning_rate {
+        if !(rate.is_finite() && rate > 0.0) {
+            bail!("--learning-rate must be positive, got {rate}");
+        }
+        config.train.learning_rate = rate;
+    }
     let conditioning = skill_conditioning(&loaded.skills.skills)?;
-    let set = TrainingSet::new(&dataset, &manifest, conditioning)?;
+    let (init, normalizer) = init.unzip();
+    let set = TrainingSet::with_normalizer(&dataset, &manifest, conditioning, normalizer)?;
 
     let bar = if cli.json {
         ProgressBar::hidden()
@@ -272,6 +312,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         device,
         time_budget: args.time_budget,
         resume,
+        init,
     };
     let outcome = train(&set, &config, options, &mut observer)?;
     observer.bar.finish_and_clear();

@@ -456,6 +456,7 @@ pub fn eval_sim(cli: &Cli, args: &EvalSimArgs) -> anyhow::Result<ExitCode> {
                             "source": format!("{:?}", args.source).to_lowercase(),
                             "expand": args.expand,
                             "objects": objects.iter().map(|o| [o.position[0], o.position[1], o.position[2], o.yaw_rad.to_degrees()]).collect::<Vec<_>>(),
+                            "start": start_pose,
                             "success": outcome.success(), "category": category, "detail": detail,
                             "max_tracking_error_mm": outcome.report.as_ref().map(|r| r.max_tracking_error_m * 1e3),
                         })
@@ -508,5 +509,138 @@ fn short(category: FailureCategory) -> &'static str {
         FailureCategory::Collision => "collision",
         FailureCategory::UnfeasibleTrajectory => "unfeasible",
         FailureCategory::GoalNotReached => "goal",
+    }
+}
+
+/// Bumped when what the replay checks changes, so entries it validated are rebuilt.
+const REPLAY_VERSION: u32 = 1;
+
+/// The paper's validation of augmented data in simulation, for `drom augment` and
+/// `drom train`: every trajectory of a skill with a `simulation:` section is checked by
+/// the executor's feasibility (IK over the URDF from the simulator's start configuration,
+/// joint limits and speeds) and then run in the simulator and judged by `success.rhai`.
+///
+/// The simulator sets objects only at the heights they rest at (cubes on the table, the
+/// drawer at its cabinet's), while augmentation also varies heights. A trajectory drawn at
+/// another height is checked for feasibility as drawn, then run shifted vertically with
+/// its objects to the simulator's heights: contact depends on the path relative to the
+/// objects. Where even that shifted path is out of reach, or its objects would need
+/// different shifts, feasibility alone decides.
+pub struct SimReplay<'a> {
+    pub robots: &'a drom_core::robot::RobotSet,
+}
+
+impl drom_dataset::Replay for SimReplay<'_> {
+    fn tag(&self, skill: &Skill) -> Option<String> {
+        skill.spec.simulation.as_ref()?;
+        self.robots.get(&skill.spec.robot)?;
+        Some(format!("sim-replay-v{REPLAY_VERSION}"))
+    }
+
+    fn replay(
+        &self,
+        skill: &Skill,
+        samples: &drom_dmp::SkillSamples,
+    ) -> Result<Vec<Option<String>>, String> {
+        let spec = self
+            .robots
+            .get(&skill.spec.robot)
+            .ok_or_else(|| format!("robot `{}` is not loaded", skill.spec.robot))?;
+        let mut robot = open_robot(spec).map_err(|e| format!("{e:#}"))?;
+        let sim = SimSkill::new(skill).map_err(|e| e.to_string())?;
+        let resting_z = sim.resting_z(&mut robot).map_err(|e| e.to_string())?;
+        let kinds: Vec<&str> = skill.spec.objects.iter().map(|o| o.kind.as_str()).collect();
+        let timing = TimingOptions::default();
+        let unfeasible = || Some(FailureCategory::UnfeasibleTrajectory.name().to_string());
+        let mut verdicts = Vec::with_capacity(samples.trajectories.len());
+        for (index, (trajectory, objects)) in samples
+            .trajectories
+            .iter()
+            .zip(&samples.contexts)
+            .enumerate()
+        {
+            let seed = index as u64;
+            // One vertical shift must bring every resting object to its simulated height.
+            let shifts: Vec<f64> = objects
+                .iter()
+                .zip(&kinds)
+                .filter_map(|(o, kind)| resting_z.get(*kind).map(|z| z - o.position[2]))
+                .collect();
+            let shift = shifts.first().copied().unwrap_or(0.0);
+            let common_shift = shifts.iter().all(|s| (s - shift).abs() < 1e-3);
+            let settled: Vec<drom_core::ObjectPose> = objects
+                .iter()
+                .map(|o| drom_core::ObjectPose {
+                    position: [o.position[0], o.position[1], o.position[2] + shift],
+                    yaw_rad: o.yaw_rad,
+                })
+                .collect();
+            let drawn = trajectory.waypoints();
+            if !self.feasible(&sim, &mut robot, &settled, drawn, &timing, seed)? {
+                verdicts.push(unfeasible());
+                continue;
+            }
+            let shifted: Vec<Waypoint> = drawn
+                .iter()
+                .map(|w| {
+                    let mut w = *w;
+                    w.0[2] += shift;
+                    w
+                })
+                .collect();
+            let first = shifted[0];
+            let start = [
+                first.0[0], first.0[1], first.0[2], first.0[3], first.0[4], first.0[5], first.0[6],
+            ];
+            let Ok((ids, before)) = sim.reset(&mut robot, &settled, start, first.gripper(), seed)
+            else {
+                verdicts.push(None);
+                continue;
+            };
+            let joints = robot.driver.state().map(|s| s.joints).unwrap_or_default();
+            let timed = match first_feasible(&robot, [shifted.as_slice()], &joints, &timing) {
+                Ok((timed, _)) if common_shift => timed,
+                // Feasible as drawn; the shifted copy cannot tell more.
+                _ => {
+                    verdicts.push(None);
+                    continue;
+                }
+            };
+            let outcome = sim
+                .run(&mut robot, ids, &before, &timed)
+                .map_err(|e| e.to_string())?;
+            verdicts.push(match outcome.verdict {
+                Verdict::Success => None,
+                Verdict::Failure { category, .. } => Some(category.name().to_string()),
+            });
+        }
+        Ok(verdicts)
+    }
+}
+
+impl SimReplay<'_> {
+    /// Whether `waypoints`, as drawn, can be tracked from the configuration the simulator
+    /// starts the arm in at their first pose.
+    fn feasible(
+        &self,
+        sim: &SimSkill,
+        robot: &mut Robot,
+        objects: &[drom_core::ObjectPose],
+        waypoints: &[Waypoint],
+        timing: &TimingOptions,
+        seed: u64,
+    ) -> Result<bool, String> {
+        let first = waypoints[0];
+        let start = [
+            first.0[0], first.0[1], first.0[2], first.0[3], first.0[4], first.0[5], first.0[6],
+        ];
+        if sim
+            .reset(robot, objects, start, first.gripper(), seed)
+            .is_err()
+        {
+            return Ok(false);
+        }
+        let joints = robot.driver.state().map(|s| s.joints).unwrap_or_default();
+        Ok(first_feasible(robot, [waypoints], &joints, timing).is_ok())
     }
 }

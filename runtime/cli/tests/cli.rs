@@ -34,7 +34,7 @@ fn text(bytes: &[u8]) -> String {
 fn augment_writes_5100_trajectories_and_a_second_run_does_no_work() {
     let home = tempfile::tempdir().unwrap();
     let skills = root().join("skills");
-    let first = drom(home.path(), &skills, &["augment", "--json"]);
+    let first = drom(home.path(), &skills, &["augment", "--no-replay", "--json"]);
     assert!(first.status.success(), "{}", text(&first.stderr));
     let report: serde_json::Value = serde_json::from_slice(&first.stdout).unwrap();
     assert_eq!(report["combined"], "written");
@@ -50,7 +50,7 @@ fn augment_writes_5100_trajectories_and_a_second_run_does_no_work() {
             .is_some_and(|h| h.len() == 64)
     }));
 
-    let second = drom(home.path(), &skills, &["augment"]);
+    let second = drom(home.path(), &skills, &["augment", "--no-replay"]);
     assert!(second.status.success());
     let out = text(&second.stdout);
     assert!(
@@ -82,6 +82,35 @@ fn skills_reports_a_broken_folder_with_file_and_line_and_exits_non_zero() {
         err.contains("wave/skill.yaml:4: `speed`: unknown field `speed`"),
         "{err}"
     );
+}
+
+#[test]
+fn augment_replays_a_simulated_skill_and_keeps_only_what_passed() {
+    let home = tempfile::tempdir().unwrap();
+    let skills = home.path().join("skills");
+    let folder = skills.join("place_in_drawer");
+    copy_dir(&root().join("skills/place_in_drawer"), &folder);
+    let yaml = std::fs::read_to_string(folder.join("skill.yaml")).unwrap();
+    assert!(yaml.contains("count: 300"));
+    std::fs::write(
+        folder.join("skill.yaml"),
+        yaml.replace("count: 300", "count: 6"),
+    )
+    .unwrap();
+    let entry = |args: &[&str]| {
+        let out = drom(home.path(), &skills, args);
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        report["skills"][0]["entry"].clone()
+    };
+    let replayed = entry(&["augment", "--json"]);
+    let failures = replayed["replay_failures"].as_object().unwrap();
+    let dropped: u64 = failures.values().map(|n| n.as_u64().unwrap()).sum();
+    assert_eq!(replayed["n_trajectories"].as_u64().unwrap() + dropped, 6);
+    assert!(replayed["n_trajectories"].as_u64().unwrap() > 0);
+    let plain = entry(&["augment", "--no-replay", "--json"]);
+    assert!(plain["replay_failures"].is_null(), "{plain}");
+    assert_eq!(plain["n_trajectories"], 6);
 }
 
 #[test]
@@ -246,6 +275,7 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
             config.to_str().unwrap(),
             "--epochs",
             "1",
+            "--no-replay",
             "--json",
         ],
     );

@@ -8,6 +8,7 @@ use drom_core::robot::RobotSet;
 use drom_core::skill::{Skill, SkillSet};
 use drom_dmp::{AugmentOptions, SkillSamples, augment_skill};
 use rayon::prelude::*;
+use std::collections::BTreeMap;
 
 use crate::format::{Dataset, EntryManifest, Manifest, ManifestSkill, Rejected, read_dataset};
 use drom_core::fs::atomic_write;
@@ -23,6 +24,17 @@ pub struct BuildOptions {
     pub horizon: usize,
     /// Only (re)generate these skills; empty means all. Others are used if cached.
     pub only: Vec<String>,
+}
+
+/// Checks augmented trajectories by running them, as the paper validates its augmented
+/// data in simulation: only trajectories that pass join the dataset.
+pub trait Replay: Sync {
+    /// What identifies this check in a cache key, for skills it replays; `None` for a
+    /// skill it cannot replay (no simulator), whose entry is then built as without it.
+    fn tag(&self, skill: &Skill) -> Option<String>;
+    /// One verdict per trajectory of `samples`: `None` to keep it, else the failure
+    /// category that rejects it. An `Err` says the replay itself could not run.
+    fn replay(&self, skill: &Skill, samples: &SkillSamples) -> Result<Vec<Option<String>>, String>;
 }
 
 /// What happened to one skill.
@@ -109,12 +121,25 @@ pub fn build(
     options: &BuildOptions,
     progress: &(dyn Fn(&SkillReport) + Sync),
 ) -> BuildReport {
+    build_with(skills, robots, cache, options, None, progress)
+}
+
+/// As [`build`], keeping only the trajectories `replay` passes for the skills it can
+/// replay.
+pub fn build_with(
+    skills: &SkillSet,
+    robots: &RobotSet,
+    cache: &Cache,
+    options: &BuildOptions,
+    replay: Option<&dyn Replay>,
+    progress: &(dyn Fn(&SkillReport) + Sync),
+) -> BuildReport {
     let started = Instant::now();
     let mut reports: Vec<SkillReport> = skills
         .skills
         .par_iter()
         .map(|skill| {
-            let report = build_one(skill, robots, cache, options);
+            let report = build_one(skill, robots, cache, options, replay);
             progress(&report);
             report
         })
@@ -133,6 +158,7 @@ fn build_one(
     robots: &RobotSet,
     cache: &Cache,
     options: &BuildOptions,
+    replay: Option<&dyn Replay>,
 ) -> SkillReport {
     let id = skill.spec.id.0.clone();
     let report = |outcome, manifest| SkillReport {
@@ -151,14 +177,23 @@ fn build_one(
         );
     };
     let w = robot.workspace;
+    let replay = replay.and_then(|r| r.tag(skill).map(|tag| (r, tag)));
+    // Without a replay the key is what it always was, so existing entries stay valid.
+    let replay_key = replay
+        .as_ref()
+        .map(|(_, tag)| format!("|{tag}"))
+        .unwrap_or_default();
     let key = hash_bytes(
         format!(
-            "v{GENERATOR_VERSION}|{}|{:?}|{:?}|{}|{}",
+            "v{GENERATOR_VERSION}|{}|{:?}|{:?}|{}|{}{replay_key}",
             skill.content_hash, w.min, w.max, options.seed, options.horizon
         )
         .as_bytes(),
     );
-    let (data_path, json_path) = entry_paths(cache, &id, &key);
+    // Replayed entries live beside unreplayed ones (a dev session builds without the
+    // replay), so neither build deletes the other's.
+    let stem = entry_stem(&id, replay.is_some());
+    let (data_path, json_path) = entry_paths(cache, &stem, &key);
     if let Some(manifest) =
         read_entry_manifest(&json_path).filter(|m| m.key == key && data_path.exists())
     {
@@ -171,7 +206,7 @@ fn build_one(
         seed: options.seed,
         horizon: options.horizon,
     };
-    let samples = match augment_skill(skill, &w, &augment_options) {
+    let mut samples = match augment_skill(skill, &w, &augment_options) {
         Ok(samples) => samples,
         Err(source) => {
             return report(
@@ -183,10 +218,74 @@ fn build_one(
             );
         }
     };
-    let manifest = entry_manifest(skill, &robot.id, &key, options, &samples);
-    match write_entry(cache, &id, &key, &samples, &manifest) {
+    let replayed = match replay {
+        Some((replay, _)) => match replay_filter(replay, skill, &mut samples) {
+            Ok(failures) => Some(failures),
+            Err(problem) => {
+                return report(
+                    SkillOutcome::Failed(DatasetError::Replay {
+                        skill: id.clone(),
+                        problem,
+                    }),
+                    None,
+                );
+            }
+        },
+        None => None,
+    };
+    let mut manifest = entry_manifest(skill, &robot.id, &key, options, &samples);
+    manifest.replay_failures = replayed;
+    match write_entry(cache, &stem, &key, &samples, &manifest) {
         Ok(()) => report(SkillOutcome::Generated, Some(manifest)),
         Err(error) => report(SkillOutcome::Failed(error), None),
+    }
+}
+
+/// Drops the trajectories `replay` fails; returns the failures by category.
+fn replay_filter(
+    replay: &dyn Replay,
+    skill: &Skill,
+    samples: &mut SkillSamples,
+) -> Result<BTreeMap<String, usize>, String> {
+    let started = Instant::now();
+    let verdicts = replay.replay(skill, samples)?;
+    if verdicts.len() != samples.trajectories.len() {
+        return Err(format!(
+            "the replay judged {} trajectories of {}",
+            verdicts.len(),
+            samples.trajectories.len()
+        ));
+    }
+    let mut failures: BTreeMap<String, usize> = BTreeMap::new();
+    for verdict in verdicts.iter().flatten() {
+        *failures.entry(verdict.clone()).or_default() += 1;
+    }
+    if failures.values().sum::<usize>() == verdicts.len() {
+        return Err(format!(
+            "every one of the {} augmented trajectories failed its replay ({failures:?}): check the demos and ranges against the simulator with `drom eval sim --source dmp --skill {}`",
+            verdicts.len(),
+            skill.spec.id
+        ));
+    }
+    let passed: Vec<bool> = verdicts.iter().map(Option::is_none).collect();
+    retain_passed(&mut samples.trajectories, &passed);
+    retain_passed(&mut samples.contexts, &passed);
+    retain_passed(&mut samples.demo_index, &passed);
+    samples.elapsed += started.elapsed();
+    Ok(failures)
+}
+
+fn retain_passed<T>(items: &mut Vec<T>, passed: &[bool]) {
+    let mut verdict = passed.iter();
+    items.retain(|_| verdict.next().copied().unwrap_or(false));
+}
+
+/// The file-name stem of a skill's entries: `<id>`, or `<id>+replay` when replayed.
+fn entry_stem(id: &str, replayed: bool) -> String {
+    if replayed {
+        format!("{id}+replay")
+    } else {
+        id.to_string()
     }
 }
 
@@ -235,6 +334,7 @@ fn entry_manifest(
             gripper: r.gripper,
         },
         elapsed_s: samples.elapsed.as_secs_f64(),
+        replay_failures: None,
     }
 }
 
@@ -375,7 +475,8 @@ fn assemble(manifest: &Manifest, cache: &Cache) -> Result<(), DatasetError> {
         demo_index: Vec::with_capacity(n),
     };
     for skill in &manifest.skills {
-        let (data_path, _) = entry_paths(cache, &skill.entry.skill, &skill.entry.key);
+        let stem = entry_stem(&skill.entry.skill, skill.entry.replay_failures.is_some());
+        let (data_path, _) = entry_paths(cache, &stem, &skill.entry.key);
         let part = read_dataset(&data_path)?;
         if part.n != skill.entry.n_trajectories || part.horizon != h {
             return Err(DatasetError::Format {

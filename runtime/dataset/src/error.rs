@@ -35,4 +35,12 @@ pub enum DatasetError {
         #[source]
         source: drom_dmp::DmpError,
     },
+    /// Replaying a skill's augmented trajectories failed, or none passed.
+    #[error("replaying `{skill}`'s augmented trajectories: {problem}")]
+    Replay {
+        /// The skill.
+        skill: String,
+        /// What went wrong.
+        problem: String,
+    },
 }

@@ -1,5 +1,6 @@
 //! The file formats: safetensors tensors and JSON manifests.
 
+use std::collections::BTreeMap;
 use std::path::Path;
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
@@ -34,8 +35,12 @@ pub struct EntryManifest {
     pub objects: Vec<String>,
     /// Draws rejected, by reason.
     pub rejected: Rejected,
-    /// Seconds the augmentation took.
+    /// Seconds the augmentation took (with its replay).
     pub elapsed_s: f64,
+    /// Trajectories dropped because their replay in simulation failed, by failure
+    /// category; `None` when the skill was not replayed.
+    #[serde(default)]
+    pub replay_failures: Option<BTreeMap<String, usize>>,
 }
 
 /// Draws rejected during augmentation.

@@ -33,7 +33,9 @@ mod cache;
 mod error;
 mod format;
 
-pub use build::{BuildOptions, BuildReport, Combined, SkillOutcome, SkillReport, build};
+pub use build::{
+    BuildOptions, BuildReport, Combined, Replay, SkillOutcome, SkillReport, build, build_with,
+};
 pub use cache::{Cache, drom_home};
 pub use error::DatasetError;
 pub use format::{Dataset, EntryManifest, Manifest, ManifestSkill, read_dataset};
