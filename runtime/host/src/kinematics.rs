@@ -75,7 +75,8 @@ pub enum Infeasible {
         position_error_mm: f64,
         /// Remaining orientation error, degrees.
         orientation_error_deg: f64,
-        /// Joints the closest configuration holds at a limit: usually why it stops short.
+        /// Joints the closest configuration holds at a limit (`name=radians`): usually
+        /// why it stops short.
         at_limit: Vec<String>,
     },
     /// A joint would move faster than allowed.
@@ -231,13 +232,13 @@ impl Chain {
                 .all(|(joint, &value)| value >= joint.lower - 1e-9 && value <= joint.upper + 1e-9)
     }
 
-    /// The joints of `q` within 0.01 rad of a limit.
+    /// The joints of `q` within 0.01 rad of a limit, as `name=value` (radians).
     pub fn at_limit(&self, q: &[f64]) -> Vec<String> {
         self.joints
             .iter()
             .zip(q)
             .filter(|(joint, value)| **value <= joint.lower + 0.01 || **value >= joint.upper - 0.01)
-            .map(|(joint, _)| joint.name.clone())
+            .map(|(joint, v)| format!("{}={v:.2}", joint.name))
             .collect()
     }
 

@@ -123,7 +123,10 @@ fn an_unreachable_error_names_the_joints_at_their_limits() {
     assert!(chain.at_limit(&q).is_empty());
     q[3] = chain.joints[3].upper;
     q[5] = chain.joints[5].lower + 0.005;
-    assert_eq!(chain.at_limit(&q), vec!["panda_joint4", "panda_joint6"]);
+    assert_eq!(
+        chain.at_limit(&q),
+        vec!["panda_joint4=-0.07", "panda_joint6=-0.01"]
+    );
     let error = Infeasible::Unreachable {
         waypoint: 16,
         position_error_mm: 8.1,
@@ -132,7 +135,7 @@ fn an_unreachable_error_names_the_joints_at_their_limits() {
     };
     assert_eq!(
         error.to_string(),
-        "waypoint 16: unreachable (closest 8.1 mm, 0.8° away; at its limit: panda_joint4, panda_joint6)"
+        "waypoint 16: unreachable (closest 8.1 mm, 0.8° away; at its limit: panda_joint4=-0.07, panda_joint6=-0.01)"
     );
 }
 
