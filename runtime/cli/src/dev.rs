@@ -53,10 +53,139 @@ pub struct DevArgs {
     /// Watch nothing; rebuild on `:reload` only.
     #[arg(long)]
     no_watch: bool,
+    /// Wall-time budget of a fine-tune started by `:train` or by a new skill.
+    #[arg(long, default_value = "10m", value_parser = crate::diffusion::parse_duration)]
+    train_budget: Duration,
+    /// Do not fine-tune on its own when a skill the checkpoint does not know appears.
+    #[arg(long)]
+    no_train: bool,
+    /// Fine-tune on datasets built without the simulator replay (as `drom augment --no-replay`).
+    #[arg(long)]
+    no_replay: bool,
     #[command(flatten)]
     llm: LlmArgs,
     #[command(flatten)]
     router: RouterArgs,
+}
+
+/// A fine-tune of the checkpoint running beside the session, as requests see it.
+#[derive(Clone, Debug)]
+struct Training {
+    /// The skills it learns: those the checkpoint does not know as they are now.
+    skills: Vec<String>,
+    started: Instant,
+    budget: Duration,
+    planned_steps: usize,
+    step: usize,
+    loss: f32,
+    finished: bool,
+}
+
+impl Training {
+    /// Seconds left: the budget's rest, or the steps' if they run out sooner.
+    fn eta_s(&self) -> f64 {
+        let elapsed = self.started.elapsed().as_secs_f64();
+        let by_budget = (self.budget.as_secs_f64() - elapsed).max(0.0);
+        if self.step == 0 || self.planned_steps == 0 {
+            return by_budget;
+        }
+        let by_steps =
+            elapsed / self.step as f64 * self.planned_steps.saturating_sub(self.step) as f64;
+        by_budget.min(by_steps)
+    }
+
+    fn json(&self) -> Value {
+        json!({
+            "skills": self.skills,
+            "step": self.step,
+            "planned_steps": self.planned_steps,
+            "loss": if self.loss.is_finite() { json!(self.loss) } else { Value::Null },
+            "elapsed_s": self.started.elapsed().as_secs_f64(),
+            "eta_s": self.eta_s(),
+            "finished": self.finished,
+        })
+    }
+}
+
+/// Feeds a training run's progress into the session's [`Training`].
+struct Progress(Arc<Mutex<Option<Training>>>);
+
+impl Progress {
+    fn update(&self, change: impl FnOnce(&mut Training)) {
+        if let Some(training) = self
+            .0
+            .lock()
+            .unwrap_or_else(|poison| poison.into_inner())
+            .as_mut()
+        {
+            change(training);
+        }
+    }
+}
+
+impl drom_diffusion::TrainObserver for Progress {
+    fn on_start(&mut self, planned_steps: usize, _parameters: usize) {
+        self.update(|t| t.planned_steps = planned_steps);
+    }
+
+    fn on_step(&mut self, step: usize, loss: f32, _learning_rate: f64) {
+        self.update(|t| {
+            t.step = step;
+            t.loss = if t.loss.is_finite() {
+                0.98 * t.loss + 0.02 * loss
+            } else {
+                loss
+            };
+        });
+    }
+}
+
+/// The checkpoint the session fine-tunes and reports on.
+fn model_dir() -> PathBuf {
+    drom_home().join("models").join("diffusion").join("default")
+}
+
+/// Skills the checkpoint in `model` was not trained on as they are now (new or changed
+/// since); `None` without a checkpoint.
+fn untrained_skills(generation: &Generation, model: &Path) -> Option<Vec<String>> {
+    let manifest = drom_diffusion::checkpoint::read_manifest(model).ok()?;
+    Some(
+        generation
+            .loaded
+            .skills
+            .skills
+            .iter()
+            .filter(|s| {
+                !manifest
+                    .skills
+                    .iter()
+                    .any(|m| m.id == s.spec.id.0 && m.folder_hash == s.content_hash)
+            })
+            .map(|s| s.spec.id.0.clone())
+            .collect(),
+    )
+}
+
+/// Puts the checkpoint in `staging` where `model` is; the one it replaces stays beside
+/// it as `<name>.previous`, for comparing before and after.
+fn swap_in(staging: &Path, model: &Path) -> anyhow::Result<()> {
+    let previous = sibling(model, "previous");
+    if previous.exists() {
+        std::fs::remove_dir_all(&previous)
+            .with_context(|| format!("cannot remove {}", previous.display()))?;
+    }
+    std::fs::rename(model, &previous)
+        .with_context(|| format!("cannot move {} aside", model.display()))?;
+    std::fs::rename(staging, model)
+        .with_context(|| format!("cannot move {} into place", staging.display()))
+}
+
+fn sibling(dir: &Path, suffix: &str) -> PathBuf {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    dir.with_file_name(format!("{name}.{suffix}"))
 }
 
 /// Everything a request is answered with, rebuilt as a whole on every change.
@@ -98,6 +227,11 @@ struct Session {
     last_reload: Mutex<Option<Value>>,
     /// Serialises rebuilds: a `:reload` and a file event never rebuild at once.
     rebuilding: Mutex<()>,
+    /// The fine-tune running or last run, shared with its thread.
+    training: Arc<Mutex<Option<Training>>>,
+    train_budget: Duration,
+    auto_train: bool,
+    train_replay: bool,
 }
 
 pub fn run(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
@@ -140,6 +274,10 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
         planner: Mutex::new(None),
         last_reload: Mutex::new(None),
         rebuilding: Mutex::new(()),
+        training: Arc::new(Mutex::new(None)),
+        train_budget: args.train_budget,
+        auto_train: !args.no_train,
+        train_replay: !args.no_replay,
     });
     {
         let generation = session.snapshot();
@@ -356,13 +494,127 @@ impl Session {
 
     /// One JSON line with `--json`, else the text for people.
     fn emit(&self, value: &Value, text: impl FnOnce() -> String) {
-        let mut out = std::io::stdout().lock();
-        let _ = if self.json {
-            writeln!(out, "{value}")
-        } else {
-            writeln!(out, "{}", text())
-        };
-        let _ = out.flush();
+        emit(self.json, value, text);
+    }
+
+    /// Starts fine-tuning the checkpoint on the skills it does not know, in a thread of
+    /// its own; its end is reported as an event. The new skills' data with every other
+    /// skill's (a replay of what the model knew), from the current weights.
+    fn start_training(&self, generation: Arc<Generation>, trigger: &str) -> anyhow::Result<Value> {
+        let model = model_dir();
+        let untrained = untrained_skills(&generation, &model).ok_or_else(|| {
+            anyhow!(
+                "no checkpoint in {} to learn from: train one with `drom train` first",
+                model.display()
+            )
+        })?;
+        let mut slot = self
+            .training
+            .lock()
+            .unwrap_or_else(|poison| poison.into_inner());
+        if let Some(running) = slot.as_ref().filter(|t| !t.finished) {
+            return Err(anyhow!(
+                "already learning {} (about {:.0} s left)",
+                running.skills.join(", "),
+                running.eta_s()
+            ));
+        }
+        *slot = Some(Training {
+            skills: untrained.clone(),
+            started: Instant::now(),
+            budget: self.train_budget,
+            planned_steps: 0,
+            step: 0,
+            loss: f32::NAN,
+            finished: false,
+        });
+        drop(slot);
+        let state = self.training.clone();
+        let (json, budget, replay) = (self.json, self.train_budget, self.train_replay);
+        let skills = untrained.clone();
+        std::thread::Builder::new()
+            .name("drom-dev-train".into())
+            .spawn(move || {
+                let staging = sibling(&model, "next");
+                let _ = std::fs::remove_dir_all(&staging);
+                let job = crate::diffusion::TrainJob {
+                    dir: staging.clone(),
+                    device: burn::prelude::Device::flex(),
+                    config: None,
+                    epochs: None,
+                    time_budget: Some(budget),
+                    resume: false,
+                    seed: None,
+                    data_seed: DATA_SEED,
+                    replay,
+                    init_from: Some(model.clone()),
+                    learning_rate: None,
+                };
+                let result = crate::diffusion::run_training(
+                    &generation.loaded,
+                    &job,
+                    &mut Progress(state.clone()),
+                )
+                .and_then(|trained| swap_in(&staging, &model).map(|()| trained));
+                if let Some(training) = state
+                    .lock()
+                    .unwrap_or_else(|poison| poison.into_inner())
+                    .as_mut()
+                {
+                    training.finished = true;
+                }
+                let event = match result {
+                    Ok(trained) => json!({
+                        "event": "trained",
+                        "skills": skills,
+                        "model": model.display().to_string(),
+                        "steps": trained.manifest.steps,
+                        "elapsed_s": trained.manifest.elapsed_s,
+                        "val_loss": trained.manifest.final_val_loss,
+                        "best_loss": trained.best_loss,
+                    }),
+                    Err(error) => json!({
+                        "event": "training_failed",
+                        "skills": skills,
+                        "error": format!("{error:#}"),
+                    }),
+                };
+                emit(json, &event, || render_event(&event));
+            })
+            .context("cannot start the training thread")?;
+        Ok(json!({
+            "event": "training",
+            "trigger": trigger,
+            "skills": untrained,
+            "budget_s": budget.as_secs_f64(),
+        }))
+    }
+
+    /// What a request calling `skills` should know about the model: those of them the
+    /// checkpoint does not know, being learned (with the time left) or not.
+    fn model_note(&self, generation: &Generation, skills: &[String]) -> Option<Value> {
+        let untrained = untrained_skills(generation, &model_dir())?;
+        let missing: Vec<&String> = skills.iter().filter(|s| untrained.contains(s)).collect();
+        if missing.is_empty() {
+            return None;
+        }
+        let training = self
+            .training
+            .lock()
+            .unwrap_or_else(|poison| poison.into_inner())
+            .clone();
+        Some(match training.filter(|t| !t.finished) {
+            Some(t) if missing.iter().all(|m| t.skills.contains(m)) => json!({
+                "status": "being learned",
+                "skills": missing,
+                "eta_s": t.eta_s(),
+            }),
+            _ => json!({
+                "status": "untrained",
+                "skills": missing,
+                "hint": ":train fine-tunes the checkpoint on them",
+            }),
+        })
     }
 
     /// Paths under skills/ or robots/ (the rebuild's cause) and changed `.rhai` scripts.
@@ -417,7 +669,22 @@ impl Session {
                     .write()
                     .unwrap_or_else(|poison| poison.into_inner()) = generation.clone();
                 let swap = swap_started.elapsed();
+                let learn_new = self.auto_train
+                    && (!rebuilt.added.is_empty() || !rebuilt.changed.is_empty())
+                    && untrained_skills(&generation, &model_dir()).is_some_and(|u| {
+                        u.iter()
+                            .any(|s| rebuilt.added.contains(s) || rebuilt.changed.contains(s))
+                    });
+                let training = if learn_new {
+                    match self.start_training(generation.clone(), "reload") {
+                        Ok(started) => started,
+                        Err(error) => json!({"error": format!("{error:#}")}),
+                    }
+                } else {
+                    Value::Null
+                };
                 json!({
+                    "training": training,
                     "event": "reload",
                     "trigger": trigger,
                     "version": generation.version,
@@ -548,24 +815,13 @@ impl Session {
                     .lock()
                     .map(|p| p.as_ref().map(Planner::describe))
                     .unwrap_or(None);
-                let model = drom_home().join("models").join("diffusion").join("default");
-                let stale_model =
-                    drom_diffusion::checkpoint::read_manifest(&model)
-                        .ok()
-                        .map(|manifest| {
-                            generation
-                                .loaded
-                                .skills
-                                .skills
-                                .iter()
-                                .filter(|s| {
-                                    !manifest.skills.iter().any(|m| {
-                                        m.id == s.spec.id.0 && m.folder_hash == s.content_hash
-                                    })
-                                })
-                                .map(|s| s.spec.id.0.clone())
-                                .collect::<Vec<_>>()
-                        });
+                let model = model_dir();
+                let stale_model = untrained_skills(generation, &model);
+                let training = self
+                    .training
+                    .lock()
+                    .map(|t| t.as_ref().map(Training::json))
+                    .unwrap_or(None);
                 let last_reload = self.last_reload.lock().map(|r| r.clone()).unwrap_or(None);
                 Ok(json!({
                     "command": "status",
@@ -578,7 +834,7 @@ impl Session {
                     "model": model.display().to_string(),
                     // Skills the checkpoint was not trained on as they are now.
                     "untrained": stale_model,
-                    "training": Value::Null,
+                    "training": training,
                     "last_reload": last_reload,
                 }))
             }
@@ -590,10 +846,11 @@ impl Session {
                 value["command"] = json!("run");
                 Ok(value)
             }
-            "train" => Err(anyhow!(
-                "training inside the session is not built yet: run `drom train` in another terminal; \
-                 :status lists the skills the checkpoint does not know"
-            )),
+            "train" => {
+                let mut started = self.start_training(self.snapshot(), "command")?;
+                started["command"] = json!("train");
+                Ok(started)
+            }
             _ => Err(anyhow!("unknown command `:{name}` (:help lists them)")),
         }
     }
@@ -691,6 +948,16 @@ impl Session {
             if let Some(v) = outcome.get(key) {
                 answer[key] = v.clone();
             }
+        }
+        let called: Vec<String> = outcome["calls"]
+            .as_array()
+            .into_iter()
+            .flatten()
+            .filter_map(|c| c["call"].as_str())
+            .map(|c| c.split('(').next().unwrap_or(c).trim().to_string())
+            .collect();
+        if let Some(note) = self.model_note(generation, &called) {
+            answer["model"] = note;
         }
         answer["elapsed_ms"] = json!(ms(started.elapsed()));
         Ok(answer)
@@ -836,12 +1103,37 @@ const HELP: &str = "\
 Type a request in plain words: it is routed (one skill, or the planner), compiled to a
 script, checked and dry-run. Commands:
   :skills        the skills being served (routable, plannable, kept at a last good version)
-  :status        version, folders with errors, the planner, skills the model is not trained on
+  :status        version, folders with errors, the planner, skills the model is not trained
+                 on, the training under way
   :reload        rebuild from disk now (the watcher does this on every save)
   :run SCRIPT    check and dry-run a rhai script
-  :train         (not built yet: run `drom train`)
+  :train         fine-tune the checkpoint on the skills it does not know, in the background
+                 (a new skill starts this by itself unless --no-train); requests calling
+                 them say \"being learned\" with the time left until the checkpoint is swapped
   :help          this text
   :quit          end the session";
+
+/// One JSON line with `--json`, else the text for people; from any thread.
+fn emit(json: bool, value: &Value, text: impl FnOnce() -> String) {
+    let mut out = std::io::stdout().lock();
+    let _ = if json {
+        writeln!(out, "{value}")
+    } else {
+        writeln!(out, "{}", text())
+    };
+    let _ = out.flush();
+}
+
+fn render_training(training: &Value) -> String {
+    if let Some(error) = training["error"].as_str() {
+        return format!("not learning the new skills: {error}");
+    }
+    format!(
+        "learning {} in the background (fine-tuning the checkpoint, {:.0} s budget)",
+        render_list(&training["skills"]),
+        training["budget_s"].as_f64().unwrap_or(0.0)
+    )
+}
 
 fn render_list(items: &Value) -> String {
     items
@@ -912,6 +1204,22 @@ fn render(answer: &Value) -> String {
             call["detail"].as_str().unwrap_or("")
         ));
     }
+    match answer["model"]["status"].as_str() {
+        Some("being learned") => out.push_str(&format!(
+            "model: {} is being learned (about {:.0} s left); no trajectory until then\n",
+            render_list(&answer["model"]["skills"]),
+            answer["model"]["eta_s"].as_f64().unwrap_or(0.0)
+        )),
+        Some(_) => out.push_str(&format!(
+            "model: the checkpoint does not know {} yet (:train)\n",
+            render_list(&answer["model"]["skills"])
+        )),
+        None => {}
+    }
+    if answer["command"] == json!("train") {
+        out.push_str(&render_training(answer));
+        out.push('\n');
+    }
     if let Some(error) = answer["error"].as_str() {
         out.push_str(&format!("error: {error}\n"));
     } else if answer["ok"] == json!(true) {
@@ -949,6 +1257,9 @@ fn render_event(event: &Value) -> String {
             for error in event["errors"].as_array().into_iter().flatten() {
                 out.push_str(&format!("\n  error: {}", error.as_str().unwrap_or("")));
             }
+            if !event["training"].is_null() {
+                out.push_str(&format!("\n  {}", render_training(&event["training"])));
+            }
             if let Some(kept) = event["kept"].as_object() {
                 for id in kept.keys() {
                     out.push_str(&format!("\n  `{id}` keeps serving its last good version"));
@@ -956,6 +1267,18 @@ fn render_event(event: &Value) -> String {
             }
             out
         }
+        Some("trained") => format!(
+            "learned {}: {} steps in {:.0} s (validation loss {}); the checkpoint is swapped in",
+            render_list(&event["skills"]),
+            event["steps"],
+            event["elapsed_s"].as_f64().unwrap_or(0.0),
+            event["val_loss"]
+        ),
+        Some("training_failed") => format!(
+            "learning {} failed: {}",
+            render_list(&event["skills"]),
+            event["error"].as_str().unwrap_or("")
+        ),
         Some("script") => match event["error"].as_str() {
             Some(error) => format!(
                 "{} changed: {error}",

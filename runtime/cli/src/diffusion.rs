@@ -200,13 +200,108 @@ impl TrainObserver for Bar {
     }
 }
 
+/// One training run: what `drom train`'s flags say, or what a dev session's `:train` asks.
+pub struct TrainJob {
+    pub dir: PathBuf,
+    pub device: Device,
+    pub config: Option<PathBuf>,
+    pub epochs: Option<usize>,
+    pub time_budget: Option<Duration>,
+    pub resume: bool,
+    pub seed: Option<u64>,
+    pub data_seed: u64,
+    pub replay: bool,
+    pub init_from: Option<PathBuf>,
+    pub learning_rate: Option<f64>,
+}
+
 pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let loaded = load(cli)?;
     if !cli.json {
         print_errors(&loaded);
     }
-    let dir = args.model.dir();
-    let device = args.model.device()?;
+    let job = TrainJob {
+        dir: args.model.dir(),
+        device: args.model.device()?,
+        config: args.config.clone(),
+        epochs: args.epochs,
+        time_budget: args.time_budget,
+        resume: args.resume,
+        seed: args.seed,
+        data_seed: args.data_seed,
+        replay: !args.no_replay,
+        init_from: args.init_from.clone(),
+        learning_rate: args.learning_rate,
+    };
+    let bar = if cli.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(1)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{bar:30}] {pos}/{len} steps {msg} ({elapsed}, eta {eta})",
+        )?
+        .progress_chars("=> "),
+    );
+    let started = Instant::now();
+    let mut observer = Bar {
+        bar,
+        budget: job.time_budget,
+        started,
+        last_loss: f32::NAN,
+        plain: !cli.json && !std::io::stderr().is_terminal(),
+    };
+    let trained = run_training(&loaded, &job, &mut observer);
+    observer.bar.finish_and_clear();
+    let Trained {
+        manifest: ckpt,
+        best_loss,
+    } = trained?;
+    let dir = &job.dir;
+    if cli.json {
+        println!(
+            "{}",
+            json!({"model": dir, "parameters": ckpt.parameters, "epochs": ckpt.epochs, "steps": ckpt.steps,
+                   "stop": ckpt.stop, "train_loss": ckpt.final_train_loss, "val_loss": ckpt.final_val_loss,
+                   "best_loss": best_loss, "elapsed_s": ckpt.elapsed_s})
+        );
+    } else {
+        let val = ckpt
+            .final_val_loss
+            .map(|v| format!(", val {v:.4}"))
+            .unwrap_or_default();
+        println!(
+            "trained {} parameters for {} epochs / {} steps in {:.0} s (stop: {:?}); train loss {:.4}{val}, best {best_loss:.4}",
+            ckpt.parameters,
+            ckpt.epochs,
+            ckpt.steps,
+            ckpt.elapsed_s,
+            ckpt.stop,
+            ckpt.final_train_loss
+        );
+        println!(
+            "checkpoint {} (loss curve: loss.csv, loss.png)",
+            dir.display()
+        );
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// A finished run's checkpoint manifest and its best loss.
+pub struct Trained {
+    pub manifest: CheckpointManifest,
+    pub best_loss: f64,
+}
+
+/// Builds what datasets are missing, trains as `job` says and writes the checkpoint.
+pub fn run_training(
+    loaded: &crate::load::Loaded,
+    job: &TrainJob,
+    observer: &mut dyn TrainObserver,
+) -> anyhow::Result<Trained> {
+    let dir = job.dir.clone();
+    let device = job.device.clone();
     let cache = Cache::new(drom_home());
     let replay = crate::sim::SimReplay {
         robots: &loaded.robots,
@@ -216,11 +311,11 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         &loaded.robots,
         &cache,
         &BuildOptions {
-            seed: args.data_seed,
+            seed: job.data_seed,
             horizon: DEFAULT_HORIZON,
             only: Vec::new(),
         },
-        (!args.no_replay).then_some(&replay as &dyn drom_dataset::Replay),
+        job.replay.then_some(&replay as &dyn drom_dataset::Replay),
         &|_| {},
     );
     if report.n_failed() > 0 {
@@ -233,7 +328,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let manifest = read_manifest(&cache.manifest_path())?;
 
     let mut init = None;
-    let (mut config, resume) = if let Some(from) = &args.init_from {
+    let (mut config, resume) = if let Some(from) = &job.init_from {
         let (model, previous) = checkpoint::load(from, &device)
             .with_context(|| format!("cannot start from {}", from.display()))?;
         if previous.config.model.max_objects != dataset.n_objects
@@ -250,7 +345,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         }
         init = Some((model, previous.normalizer));
         (previous.config, None)
-    } else if args.resume {
+    } else if job.resume {
         let (state, previous) = checkpoint::load_resume(&dir, &device)
             .with_context(|| format!("cannot resume from {}", dir.display()))?;
         if previous.skill_set_hash != manifest.skill_set_hash {
@@ -261,7 +356,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         }
         (previous.config, Some(state))
     } else {
-        let mut config = match &args.config {
+        let mut config = match &job.config {
             Some(path) => {
                 let text = std::fs::read_to_string(path)
                     .with_context(|| format!("cannot read {}", path.display()))?;
@@ -273,13 +368,13 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         config.model.horizon = dataset.horizon;
         (config, None)
     };
-    if let Some(epochs) = args.epochs {
+    if let Some(epochs) = job.epochs {
         config.train.epochs = epochs;
     }
-    if let Some(seed) = args.seed {
+    if let Some(seed) = job.seed {
         config.train.seed = seed;
     }
-    if let Some(rate) = args.learning_rate {
+    if let Some(rate) = job.learning_rate {
         if !(rate.is_finite() && rate > 0.0) {
             bail!("--learning-rate must be positive, got {rate}");
         }
@@ -289,33 +384,13 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let (init, normalizer) = init.unzip();
     let set = TrainingSet::with_normalizer(&dataset, &manifest, conditioning, normalizer)?;
 
-    let bar = if cli.json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(1)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{bar:30}] {pos}/{len} steps {msg} ({elapsed}, eta {eta})",
-        )?
-        .progress_chars("=> "),
-    );
-    let started = Instant::now();
-    let mut observer = Bar {
-        bar,
-        budget: args.time_budget,
-        started,
-        last_loss: f32::NAN,
-        plain: !cli.json && !std::io::stderr().is_terminal(),
-    };
     let options = TrainOptions {
         device,
-        time_budget: args.time_budget,
+        time_budget: job.time_budget,
         resume,
         init,
     };
-    let outcome = train(&set, &config, options, &mut observer)?;
-    observer.bar.finish_and_clear();
+    let outcome = train(&set, &config, options, observer)?;
     let last = outcome
         .history
         .last()
@@ -350,33 +425,10 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let png = dir.join("loss.png");
     draw_losses(&png, &outcome.history)
         .map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
-    if cli.json {
-        println!(
-            "{}",
-            json!({"model": dir, "parameters": ckpt.parameters, "epochs": ckpt.epochs, "steps": ckpt.steps,
-                   "stop": ckpt.stop, "train_loss": ckpt.final_train_loss, "val_loss": ckpt.final_val_loss,
-                   "best_loss": best_loss, "elapsed_s": ckpt.elapsed_s})
-        );
-    } else {
-        let val = ckpt
-            .final_val_loss
-            .map(|v| format!(", val {v:.4}"))
-            .unwrap_or_default();
-        println!(
-            "trained {} parameters for {} epochs / {} steps in {:.0} s (stop: {:?}); train loss {:.4}{val}, best {best_loss:.4}",
-            ckpt.parameters,
-            ckpt.epochs,
-            ckpt.steps,
-            ckpt.elapsed_s,
-            ckpt.stop,
-            ckpt.final_train_loss
-        );
-        println!(
-            "checkpoint {} (loss curve: loss.csv, loss.png)",
-            dir.display()
-        );
-    }
-    Ok(ExitCode::SUCCESS)
+    Ok(Trained {
+        manifest: ckpt,
+        best_loss,
+    })
 }
 
 fn draw_losses(path: &Path, history: &[EpochRecord]) -> Result<(), Box<dyn std::error::Error>> {

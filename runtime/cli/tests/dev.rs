@@ -22,6 +22,10 @@ struct Session {
 
 impl Session {
     fn start(home: &Path, skills: &Path, scripts: &Path) -> Session {
+        Session::start_with(home, skills, scripts, &[])
+    }
+
+    fn start_with(home: &Path, skills: &Path, scripts: &Path, extra: &[&str]) -> Session {
         let mut command = Command::new(env!("CARGO_BIN_EXE_drom"));
         command
             .arg("--skills")
@@ -36,6 +40,7 @@ impl Session {
             .arg(scripts)
             .arg("--debounce-ms")
             .arg("300")
+            .args(extra)
             .env("DROM_HOME", home)
             .stdin(Stdio::piped())
             .stdout(Stdio::piped())
@@ -63,7 +68,7 @@ impl Session {
     }
 
     /// The next line that satisfies `wanted`, skipping others; panics after `within`.
-    fn next(&self, within: Duration, what: &str, wanted: impl Fn(&Value) -> bool) -> Value {
+    fn next(&self, within: Duration, what: &str, mut wanted: impl FnMut(&Value) -> bool) -> Value {
         let deadline = Instant::now() + within;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
@@ -343,4 +348,84 @@ fn run_watch_reruns_a_script_on_save() {
     let second = second.expect("no rerun after the save");
     assert_eq!(second["ok"], true, "{second}");
     assert_eq!(second["calls"].as_array().unwrap().len(), 3, "{second}");
+}
+
+#[test]
+fn a_new_skill_is_learned_in_the_background_and_its_checkpoint_swapped_in() {
+    let dir = tempfile::tempdir().unwrap();
+    let home = dir.path().join("home");
+    let skills = dir.path().join("skills");
+    for id in ["pick_cube", "button"] {
+        copy_dir(&root().join("skills").join(id), &skills.join(id));
+    }
+    let scripts = dir.path().join("scripts");
+    std::fs::create_dir_all(&scripts).unwrap();
+    // A tiny checkpoint of the two skills, for the session to fine-tune.
+    let mut train = Command::new(env!("CARGO_BIN_EXE_drom"));
+    train
+        .arg("--skills")
+        .arg(&skills)
+        .arg("--robots")
+        .arg(root().join("robots"))
+        .args(["train", "--epochs", "1", "--no-replay", "--config"])
+        .arg(root().join("tests/data/diffusion_tiny.yaml"))
+        .env("DROM_HOME", &home);
+    use_installed_models(&mut train);
+    let trained = train.output().unwrap();
+    assert!(
+        trained.status.success(),
+        "{}",
+        String::from_utf8_lossy(&trained.stderr)
+    );
+
+    let mut session = Session::start_with(
+        &home,
+        &skills,
+        &scripts,
+        &["--no-replay", "--train-budget", "120s"],
+    );
+    session.next(Duration::from_secs(120), "ready", |v| v["event"] == "ready");
+    let status = session.ask(":status");
+    assert_eq!(status["untrained"], serde_json::json!([]), "{status}");
+
+    write_wave_skill(&skills);
+    let event = session.reload();
+    assert_eq!(event["added"], serde_json::json!(["wave_hello"]), "{event}");
+    assert_eq!(
+        event["training"]["skills"],
+        serde_json::json!(["wave_hello"]),
+        "{event}"
+    );
+
+    // Until the checkpoint knows it, a request for it says so, with the time left.
+    session.send("wave hello to the visitor");
+    let mut learned_first = false;
+    let answer = session.next(Duration::from_secs(60), "the answer", |v| {
+        learned_first |= v["event"] == "trained";
+        v.get("event").is_none()
+    });
+    assert!(
+        answer["script"].as_str().unwrap().contains("wave_hello("),
+        "{answer}"
+    );
+    if !learned_first {
+        assert_eq!(answer["model"]["status"], "being learned", "{answer}");
+        assert!(
+            answer["model"]["eta_s"].as_f64().unwrap() >= 0.0,
+            "{answer}"
+        );
+        let done = session.next(Duration::from_secs(300), "the trained event", |v| {
+            v["event"] == "trained" || v["event"] == "training_failed"
+        });
+        assert_eq!(done["event"], "trained", "{done}");
+        assert_eq!(done["skills"], serde_json::json!(["wave_hello"]), "{done}");
+    }
+    let status = session.ask(":status");
+    assert_eq!(status["untrained"], serde_json::json!([]), "{status}");
+    assert_eq!(status["training"]["finished"], true, "{status}");
+    let model = home.join("models/diffusion");
+    assert!(model.join("default/manifest.json").is_file());
+    assert!(model.join("default.previous/manifest.json").is_file());
+    let after = session.ask("wave hello to the visitor");
+    assert!(after.get("model").is_none(), "{after}");
 }
