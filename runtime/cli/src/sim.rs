@@ -57,6 +57,10 @@ pub struct EvalSimArgs {
     /// Candidates sampled per rollout (diffusion).
     #[arg(long, default_value_t = 10)]
     candidates: usize,
+    /// Draws of candidates per rollout while none is feasible (diffusion), as the
+    /// executor does.
+    #[arg(long, default_value_t = drom_host::executor::DEFAULT_DRAWS)]
+    draws: usize,
     /// Sampling temperature for every skill (default: each skill's `sampling.temperature`).
     #[arg(long)]
     temperature: Option<f64>,
@@ -403,36 +407,51 @@ pub fn eval_sim(cli: &Cli, args: &EvalSimArgs) -> anyhow::Result<ExitCode> {
                     }
                 };
                 let joints = robot.driver.state().map(|s| s.joints).unwrap_or_default();
-                let sampled = match (&mut generator, args.source) {
-                    (Some(generator), Source::Diffusion) => generator.candidates(
-                        skill,
-                        spec,
-                        objects,
-                        &first,
-                        args.candidates,
-                        seed * 100_003 + index as u64,
-                    )?,
-                    _ => Sampled {
-                        accepted: vec![dmp.waypoints().to_vec()],
-                        rejected: Vec::new(),
-                    },
+                let draws = match args.source {
+                    Source::Diffusion => args.draws.max(1),
+                    Source::Dmp => 1,
                 };
-                let candidates = &sampled.accepted;
-                let outcome = match first_feasible(
-                    robot,
-                    candidates.iter().map(Vec::as_slice),
-                    &joints,
-                    &timing,
-                ) {
-                    Ok((trajectory, _)) => sim.run(robot, ids, &before, &trajectory)?,
-                    Err(reasons) => drom_host::rollout::RolloutOutcome {
+                let mut refusals = Vec::new();
+                let mut chosen = None;
+                for draw in 0..draws {
+                    let sampled = match (&mut generator, args.source) {
+                        (Some(generator), Source::Diffusion) => generator.candidates(
+                            skill,
+                            spec,
+                            objects,
+                            &first,
+                            args.candidates,
+                            seed * 100_003 + index as u64 + draw as u64 * 7_919_000,
+                        )?,
+                        _ => Sampled {
+                            accepted: vec![dmp.waypoints().to_vec()],
+                            rejected: Vec::new(),
+                        },
+                    };
+                    let candidates = &sampled.accepted;
+                    match first_feasible(
+                        robot,
+                        candidates.iter().map(Vec::as_slice),
+                        &joints,
+                        &timing,
+                    ) {
+                        Ok((trajectory, _)) => {
+                            chosen = Some(trajectory);
+                            break;
+                        }
+                        Err(reasons) => refusals.push(if candidates.is_empty() {
+                            sampled.none_accepted()
+                        } else {
+                            reasons
+                        }),
+                    }
+                }
+                let outcome = match chosen {
+                    Some(trajectory) => sim.run(robot, ids, &before, &trajectory)?,
+                    None => drom_host::rollout::RolloutOutcome {
                         verdict: Verdict::Failure {
                             category: FailureCategory::UnfeasibleTrajectory,
-                            detail: if candidates.is_empty() {
-                                sampled.none_accepted()
-                            } else {
-                                reasons
-                            },
+                            detail: refusals.join("; "),
                         },
                         report: None,
                         ids,

@@ -36,6 +36,10 @@ enum Approach {
     },
 }
 
+/// Draws per call by default: 10 candidates all infeasible is common at the edge of a
+/// skill's range, 30 much less so, and a draw costs a second or two.
+pub const DEFAULT_DRAWS: usize = 3;
+
 /// Candidate trajectories for a call in a scene from a start pose, best first.
 pub type CandidateSource =
     Box<dyn FnMut(&SkillCall, &Scene, &Waypoint) -> Result<Vec<Vec<Waypoint>>, String> + Send>;
@@ -67,6 +71,8 @@ pub struct RobotExecutor {
     scene: Scene,
     /// Whether the driver is a simulator (success checks and pictures), asked once.
     simulated: bool,
+    /// How many times to ask the source for candidates when none of a draw is feasible.
+    draws: usize,
     frames: Option<std::path::PathBuf>,
     /// Every call executed, in order.
     pub log: Vec<Executed>,
@@ -137,10 +143,18 @@ impl RobotExecutor {
             gripper,
             scene,
             simulated,
+            draws: DEFAULT_DRAWS,
             frames: None,
             log: Vec::new(),
             pictures: Vec::new(),
         })
+    }
+
+    /// Asks the candidate source up to `draws` times per call (at least once) while no
+    /// candidate of a draw is feasible; a sampling source draws fresh noise each time.
+    pub fn with_draws(mut self, draws: usize) -> RobotExecutor {
+        self.draws = draws.max(1);
+        self
     }
 
     /// On a simulator, writes a PNG of the world into `dir` before the first call and
@@ -311,42 +325,63 @@ impl RobotExecutor {
         let nearest = skill.nearest_start(&objects, &here);
         let central = skill.central_start(&objects, &here);
         let approach = self.approach(&call.skill, nearest.zip(central), start_in_anchor)?;
-        let (candidates, approach) = match approach {
-            Approach::FromHere(detail) => {
-                let start = Waypoint::from_pose(&pose_of(&self.state), self.gripper);
-                ((self.source)(call, scene, &start)?, detail)
-            }
+        let (start, grasp_offset, approach) = match approach {
+            Approach::FromHere(detail) => (pose_of(&self.state), None, detail),
             Approach::Regrip {
                 nominal,
                 grasp_offset,
                 detail,
-            } => {
-                let start = Waypoint::from_pose(&nominal, self.gripper);
-                let planned = (self.source)(call, scene, &start)?;
-                let carried = planned
+            } => (nominal, Some(grasp_offset), detail),
+        };
+        let start = Waypoint::from_pose(&start, self.gripper);
+        let mut candidates: Vec<Vec<Waypoint>> = Vec::new();
+        let mut refusals = Vec::new();
+        let mut chosen = None;
+        for draw in 1..=self.draws {
+            let drawn = match (self.source)(call, scene, &start) {
+                Ok(drawn) => drawn,
+                Err(why) => {
+                    refusals.push(format!("draw {draw}: {why}"));
+                    continue;
+                }
+            };
+            // Planned from the demonstrated grasp, each waypoint carried through the
+            // actual one.
+            let drawn: Vec<Vec<Waypoint>> = match &grasp_offset {
+                Some(offset) => drawn
                     .iter()
                     .map(|candidate| {
                         candidate
                             .iter()
-                            .map(|w| {
-                                Waypoint::from_pose(&w.pose().compose(&grasp_offset), w.gripper())
-                            })
+                            .map(|w| Waypoint::from_pose(&w.pose().compose(offset), w.gripper()))
                             .collect()
                     })
-                    .collect();
-                (carried, detail)
+                    .collect(),
+                None => drawn,
+            };
+            let offset = candidates.len();
+            let feasible = first_feasible(
+                &self.robot,
+                drawn.iter().map(Vec::as_slice),
+                &self.state.joints,
+                &self.timing,
+            );
+            candidates.extend(drawn);
+            match feasible {
+                Ok((trajectory, index)) => {
+                    chosen = Some((trajectory, offset + index));
+                    break;
+                }
+                Err(reasons) => refusals.push(format!("draw {draw}: {reasons}")),
             }
-        };
-        let (trajectory, index) = first_feasible(
-            &self.robot,
-            candidates.iter().map(Vec::as_slice),
-            &self.state.joints,
-            &self.timing,
-        )
-        .map_err(|reasons| {
+        }
+        let (trajectory, index) = chosen.ok_or_else(|| {
             format!(
-                "no feasible trajectory among {} candidates: {reasons}",
-                candidates.len()
+                "no feasible trajectory among {} candidates in {} draw{}: {}",
+                candidates.len(),
+                self.draws,
+                if self.draws == 1 { "" } else { "s" },
+                refusals.join("; ")
             )
         })?;
         let check = self

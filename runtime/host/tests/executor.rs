@@ -141,3 +141,73 @@ fn a_hand_inside_the_start_region_starts_where_it_is() {
         )) < 1e-9
     );
 }
+
+/// A source whose first draw only reaches far out of the Panda's reach and whose later
+/// draws rise 2 cm: how many times it was asked.
+fn out_of_reach_first(asked: Arc<Mutex<usize>>) -> drom_host::executor::CandidateSource {
+    Box::new(move |_call, _scene, start| {
+        let mut count = asked.lock().unwrap();
+        *count += 1;
+        let pose = start.pose();
+        let (step, n) = if *count == 1 { (0.2, 10) } else { (0.002, 10) };
+        let path = (0..=n)
+            .map(|k| {
+                Waypoint::from_pose(
+                    &pose.translated([step * k as f64, 0.0, 0.0]),
+                    start.gripper(),
+                )
+            })
+            .collect();
+        Ok(vec![path])
+    })
+}
+
+#[test]
+fn a_call_draws_again_when_no_candidate_is_feasible() {
+    let stack = skill("stack_cube");
+    let cube = [0.40, 0.0, 0.025, 30.0];
+    let demo_start = stack.demo_start(0, &[]).unwrap();
+    let q = demo_start.orientation.quaternion();
+    let p = demo_start.position;
+    let tcp = [p.x, p.y, p.z, q.i, q.j, q.k, q.w];
+
+    let asked = Arc::new(Mutex::new(0));
+    let mut executor = RobotExecutor::new(
+        panda(tcp, cube),
+        vec![stack.clone()],
+        out_of_reach_first(asked.clone()),
+    )
+    .unwrap();
+    let scene = executor.scene();
+    let outcome = executor
+        .execute(&call("stack_cube", "red"), &scene)
+        .unwrap();
+    assert!(outcome.success, "{}", outcome.detail);
+    assert!(
+        outcome.detail.contains("candidate 2 of 2"),
+        "{}",
+        outcome.detail
+    );
+    assert_eq!(*asked.lock().unwrap(), 2);
+
+    // One draw only: the out-of-reach candidate is all there is.
+    let asked = Arc::new(Mutex::new(0));
+    let mut executor = RobotExecutor::new(
+        panda(tcp, cube),
+        vec![stack],
+        out_of_reach_first(asked.clone()),
+    )
+    .unwrap()
+    .with_draws(1);
+    let scene = executor.scene();
+    let refused = executor.execute(&call("stack_cube", "red"), &scene);
+    let text = match refused {
+        Err(error) => error.to_string(),
+        Ok(outcome) => {
+            assert!(!outcome.success, "{}", outcome.detail);
+            outcome.detail
+        }
+    };
+    assert!(text.contains("in 1 draw:"), "{text}");
+    assert_eq!(*asked.lock().unwrap(), 1);
+}
