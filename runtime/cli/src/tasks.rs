@@ -1169,6 +1169,10 @@ pub struct EvalTasksArgs {
     /// Seed of the cube placements (`--seed` is the router's calibration split).
     #[arg(long, default_value_t = 0)]
     placement_seed: u64,
+    /// Keep the drawer at the scene file's pose (by default each request draws it from
+    /// the drawer skills' range, as the cubes are drawn from pick_cube's).
+    #[arg(long)]
+    fixed_drawer: bool,
     /// Only the first N matching lines.
     #[arg(long)]
     limit: Option<usize>,
@@ -1248,15 +1252,20 @@ fn place_cubes(
     opens_drawer: bool,
 ) -> anyhow::Result<()> {
     use rand::{Rng, SeedableRng};
-    let mut x_max = x[1];
-    if opens_drawer && let Some(drawer) = scene.scene.of_kind("drawer").next() {
-        x_max = x_max.min(drawer.pose.position[0] - DRAWER_OPEN_TRAVEL_M - DRAWER_CLEARANCE_M);
-    }
-    anyhow::ensure!(
-        x_max > x[0],
-        "no room for cubes: pick_cube's range ends at x {:.2} m, inside the open drawer's sweep",
-        x[0]
-    );
+    // In the drawer's frame (x towards the robot) a cube must lie beyond the open handle
+    // and the clearance, whatever the drawer's yaw.
+    let drawer = scene
+        .scene
+        .of_kind("drawer")
+        .next()
+        .filter(|_| opens_drawer)
+        .map(|d| d.pose);
+    let clear_of_drawer = |spot: [f64; 2]| {
+        drawer.is_none_or(|d| {
+            let (dx, dy) = (spot[0] - d.position[0], spot[1] - d.position[1]);
+            dx * d.yaw_rad.cos() + dy * d.yaw_rad.sin() >= DRAWER_OPEN_TRAVEL_M + DRAWER_CLEARANCE_M
+        })
+    };
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let named_count = scene
         .scene
@@ -1271,11 +1280,12 @@ fn place_cubes(
             let mut placed: Vec<[f64; 2]> = Vec::with_capacity(named_count);
             for _ in 0..named_count {
                 let spot = (0..200).find_map(|_| {
-                    let candidate = [rng.random_range(x[0]..x_max), rng.random_range(y[0]..y[1])];
-                    placed
-                        .iter()
-                        .all(|p| (p[0] - candidate[0]).hypot(p[1] - candidate[1]) >= CUBE_SPACING_M)
-                        .then_some(candidate)
+                    let candidate = [rng.random_range(x[0]..x[1]), rng.random_range(y[0]..y[1])];
+                    (clear_of_drawer(candidate)
+                        && placed.iter().all(|p| {
+                            (p[0] - candidate[0]).hypot(p[1] - candidate[1]) >= CUBE_SPACING_M
+                        }))
+                    .then_some(candidate)
                 })?;
                 placed.push(spot);
             }
@@ -1283,11 +1293,20 @@ fn place_cubes(
         })
         .with_context(|| {
             format!(
-                "no room for {named_count} cubes {:.0} cm apart in x {:.2}..{x_max:.2}, y {:.2}..{:.2}",
+                "no room for {named_count} cubes {:.0} cm apart in x {:.2}..{:.2}, y {:.2}..{:.2}{}",
                 CUBE_SPACING_M * 1e2,
                 x[0],
+                x[1],
                 y[0],
-                y[1]
+                y[1],
+                if drawer.is_some() {
+                    format!(
+                        ", {:.0} cm in front of the open drawer's handle",
+                        DRAWER_CLEARANCE_M * 1e2
+                    )
+                } else {
+                    String::new()
+                }
             )
         })?;
     let mut spots = spots.into_iter();
@@ -1311,6 +1330,39 @@ fn place_cubes(
         }
     }
     Ok(())
+}
+
+/// Moves the scene's drawer to a pose drawn from the drawer skills' range (open_drawer's
+/// `augmentation.objects.drawer`, its height kept), so requests do not all meet it at one
+/// pose; without a drawer or that range nothing changes.
+fn place_drawer(scene: &mut SceneFile, loaded: &Loaded, seed: u64) {
+    use rand::{Rng, SeedableRng};
+    let Some(range) = loaded
+        .skills
+        .get("open_drawer")
+        .and_then(|s| s.spec.augmentation.ranges.first().cloned().flatten())
+    else {
+        return;
+    };
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xd7a3_e5);
+    let mut draw = |interval: [f64; 2]| {
+        if interval[1] > interval[0] {
+            rng.random_range(interval[0]..interval[1])
+        } else {
+            interval[0]
+        }
+    };
+    let (x, y, yaw) = (draw(range.x), draw(range.y), draw(range.yaw_rad));
+    for object in scene
+        .scene
+        .objects
+        .iter_mut()
+        .filter(|o| o.kind == "drawer")
+    {
+        object.pose.position[0] = x;
+        object.pose.position[1] = y;
+        object.pose.yaw_rad = yaw;
+    }
 }
 
 /// `drom eval tasks`: long-horizon requests end to end in the simulator: route, plan,
@@ -1373,14 +1425,19 @@ pub fn eval_tasks(cli: &Cli, args: &EvalTasksArgs) -> anyhow::Result<ExitCode> {
             .iter()
             .flatten()
             .any(|step| step.action == "open_drawer");
-        scatter_cubes(
-            &mut scene,
-            &loaded,
-            args.placement_seed * 1_000_003 + index as u64,
-            &named,
-            opens_drawer,
-        )
-        .with_context(|| format!("placing the cubes of \"{}\"", case.text))?;
+        // A drawer drawn where the cubes cannot fit in front of it is drawn again.
+        let placement_seed = args.placement_seed * 1_000_003 + index as u64;
+        let mut placed = Err(anyhow::anyhow!("no layout tried"));
+        for attempt in 0..50u64 {
+            if !args.fixed_drawer {
+                place_drawer(&mut scene, &loaded, placement_seed + attempt * 7_777);
+            }
+            placed = scatter_cubes(&mut scene, &loaded, placement_seed, &named, opens_drawer);
+            if placed.is_ok() || args.fixed_drawer {
+                break;
+            }
+        }
+        placed.with_context(|| format!("placing the cubes of \"{}\"", case.text))?;
         let world = world(&loaded, &scene);
         let classified = language.classify(&case.text)?;
         let script = match runnable_step(&classified, &world) {
@@ -1448,7 +1505,8 @@ pub fn eval_tasks(cli: &Cli, args: &EvalTasksArgs) -> anyhow::Result<ExitCode> {
         if cli.json {
             println!(
                 "{}",
-                json!({"text": case.text, "task": case.task, "success": success, "steps": steps, "failure": failure})
+                json!({"text": case.text, "task": case.task, "success": success, "steps": steps, "failure": failure,
+                       "objects": scene.scene.objects.iter().map(|o| json!({"id": o.id.0, "pose": [o.pose.position[0], o.pose.position[1], o.pose.position[2], o.pose.yaw_rad.to_degrees()]})).collect::<Vec<_>>()})
             );
         }
         bar.inc(1);
@@ -1507,6 +1565,39 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_turned_drawer_keeps_the_cubes_in_front_of_its_open_handle_in_its_own_frame() {
+        let named: BTreeSet<String> = ["red", "blue"].map(String::from).into();
+        let mut fitted = 0;
+        for seed in 0..20 {
+            let mut scene = table();
+            for object in scene
+                .scene
+                .objects
+                .iter_mut()
+                .filter(|o| o.kind == "drawer")
+            {
+                object.pose.position = [0.68, 0.10, 0.12];
+                object.pose.yaw_rad = 160f64.to_radians();
+            }
+            if place_cubes(&mut scene, [0.30, 0.50], [-0.10, 0.10], seed, &named, true).is_err() {
+                continue;
+            }
+            fitted += 1;
+            let drawer = scene.scene.of_kind("drawer").next().unwrap().pose;
+            for id in &named {
+                let p = scene.scene.find(id).unwrap().pose.position;
+                let (dx, dy) = (p[0] - drawer.position[0], p[1] - drawer.position[1]);
+                let ahead = dx * drawer.yaw_rad.cos() + dy * drawer.yaw_rad.sin();
+                assert!(ahead >= 0.28 - 1e-9, "{id} only {ahead:.3} m in front");
+            }
+        }
+        assert!(
+            fitted > 10,
+            "two cubes fitted in front in {fitted} of 20 layouts"
+        );
     }
 
     #[test]
