@@ -1344,7 +1344,7 @@ fn place_drawer(scene: &mut SceneFile, loaded: &Loaded, seed: u64) {
     else {
         return;
     };
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0xd7a3_e5);
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ 0x00d7_a3e5);
     let mut draw = |interval: [f64; 2]| {
         if interval[1] > interval[0] {
             rng.random_range(interval[0]..interval[1])
