@@ -23,7 +23,12 @@ const PROGRESS_PERIOD_S: f64 = 0.05;
 /// After the last sample the arm holds its target this long so the motion settles.
 const SETTLE_S: f64 = 0.3;
 /// Weight of the joint-centring gradient in IK's null space (per IK call, rad · rad²).
-const NULL_SPACE_GAIN: f64 = 0.02;
+/// Tracking calls IK at every 2 ms physics step, so this adds up to about the centring
+/// the host's feasibility check applies per waypoint (0.02, some ten waypoints a
+/// second): the arm then keeps the posture that check found trackable. At 0.02 per step
+/// it drifted elsewhere and ran into joint 6's stop on paths the host had accepted
+/// (grab_handle: 3 of 30 rollouts).
+const NULL_SPACE_GAIN: f64 = 0.0005;
 /// IK iterations per control step (the target moves little between steps).
 const TRACKING_IK_ITERATIONS: usize = 30;
 /// IK that ends further than this from a sample stops the execution.

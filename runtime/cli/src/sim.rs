@@ -532,7 +532,7 @@ fn short(category: FailureCategory) -> &'static str {
 }
 
 /// Bumped when what the replay checks changes, so entries it validated are rebuilt.
-const REPLAY_VERSION: u32 = 1;
+const REPLAY_VERSION: u32 = 2;
 
 /// The paper's validation of augmented data in simulation, for `drom augment` and
 /// `drom train`: every trajectory of a skill with a `simulation:` section is checked by
