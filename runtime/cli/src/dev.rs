@@ -59,6 +59,10 @@ pub struct DevArgs {
     /// Do not fine-tune on its own when a skill the checkpoint does not know appears.
     #[arg(long)]
     no_train: bool,
+    /// Peak learning rate of those fine-tunes (default: the checkpoint's own). Ten
+    /// minutes at 2e-4 cost pick_cube 30 mm of goal error when a similar skill was added.
+    #[arg(long)]
+    train_learning_rate: Option<f64>,
     /// Fine-tune on datasets built without the simulator replay (as `drom augment --no-replay`).
     #[arg(long)]
     no_replay: bool,
@@ -230,6 +234,7 @@ struct Session {
     /// The fine-tune running or last run, shared with its thread.
     training: Arc<Mutex<Option<Training>>>,
     train_budget: Duration,
+    train_learning_rate: Option<f64>,
     auto_train: bool,
     train_replay: bool,
 }
@@ -276,6 +281,7 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
         rebuilding: Mutex::new(()),
         training: Arc::new(Mutex::new(None)),
         train_budget: args.train_budget,
+        train_learning_rate: args.train_learning_rate,
         auto_train: !args.no_train,
         train_replay: !args.no_replay,
     });
@@ -530,7 +536,12 @@ impl Session {
         });
         drop(slot);
         let state = self.training.clone();
-        let (json, budget, replay) = (self.json, self.train_budget, self.train_replay);
+        let (json, budget, replay, learning_rate) = (
+            self.json,
+            self.train_budget,
+            self.train_replay,
+            self.train_learning_rate,
+        );
         let skills = untrained.clone();
         std::thread::Builder::new()
             .name("drom-dev-train".into())
@@ -548,7 +559,7 @@ impl Session {
                     data_seed: DATA_SEED,
                     replay,
                     init_from: Some(model.clone()),
-                    learning_rate: None,
+                    learning_rate,
                 };
                 let result = crate::diffusion::run_training(
                     &generation.loaded,

@@ -382,7 +382,13 @@ fn a_new_skill_is_learned_in_the_background_and_its_checkpoint_swapped_in() {
         &home,
         &skills,
         &scripts,
-        &["--no-replay", "--train-budget", "120s"],
+        &[
+            "--no-replay",
+            "--train-budget",
+            "120s",
+            "--train-learning-rate",
+            "1e-4",
+        ],
     );
     session.next(Duration::from_secs(120), "ready", |v| v["event"] == "ready");
     let status = session.ask(":status");
