@@ -61,7 +61,7 @@ pub struct DevArgs {
     no_train: bool,
     /// Peak learning rate of those fine-tunes (default: the checkpoint's own). Ten
     /// minutes at 2e-4 cost pick_cube 30 mm of goal error when a similar skill was added.
-    #[arg(long)]
+    #[arg(long, value_parser = crate::diffusion::parse_learning_rate)]
     train_learning_rate: Option<f64>,
     /// Fine-tune on datasets built without the simulator replay (as `drom augment --no-replay`).
     #[arg(long)]

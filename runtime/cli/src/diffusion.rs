@@ -88,8 +88,18 @@ pub struct TrainArgs {
     #[arg(long, value_name = "DIR", conflicts_with_all = ["resume", "config"])]
     init_from: Option<PathBuf>,
     /// Peak learning rate (overrides the config or the resumed run's).
-    #[arg(long)]
+    #[arg(long, value_parser = parse_learning_rate)]
     learning_rate: Option<f64>,
+}
+
+/// A learning rate: a finite number above zero.
+pub fn parse_learning_rate(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(rate) if rate.is_finite() && rate > 0.0 => Ok(rate),
+        _ => Err(format!(
+            "`{text}` is not a learning rate (a number above 0, e.g. 1e-4)"
+        )),
+    }
 }
 
 pub fn parse_duration(text: &str) -> Result<Duration, String> {
@@ -375,9 +385,6 @@ pub fn run_training(
         config.train.seed = seed;
     }
     if let Some(rate) = job.learning_rate {
-        if !(rate.is_finite() && rate > 0.0) {
-            bail!("--learning-rate must be positive, got {rate}");
-        }
         config.train.learning_rate = rate;
     }
     let conditioning = skill_conditioning(&loaded.skills.skills)?;

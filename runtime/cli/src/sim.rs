@@ -379,10 +379,7 @@ pub fn eval_sim(cli: &Cli, args: &EvalSimArgs) -> anyhow::Result<ExitCode> {
             for (index, (dmp, objects)) in trajectories.iter().zip(&contexts).enumerate() {
                 bar.set_message(skill.spec.id.0.clone());
                 let first = *dmp.first();
-                let start = first.0;
-                let start_pose = [
-                    start[0], start[1], start[2], start[3], start[4], start[5], start[6],
-                ];
+                let start_pose = start_pose(&first);
                 let (ids, before) = match sim.reset(
                     robot,
                     objects,
@@ -595,35 +592,30 @@ impl drom_dataset::Replay for SimReplay<'_> {
                 })
                 .collect();
             let drawn = trajectory.waypoints();
-            if !self.feasible(&sim, &mut robot, &settled, drawn, &timing, seed)? {
+            let Some(as_drawn) = self.set_up(&sim, &mut robot, &settled, drawn, &timing, seed)
+            else {
                 verdicts.push(unfeasible());
                 continue;
-            }
-            let shifted: Vec<Waypoint> = drawn
-                .iter()
-                .map(|w| {
-                    let mut w = *w;
-                    w.0[2] += shift;
-                    w
-                })
-                .collect();
-            let first = shifted[0];
-            let start = [
-                first.0[0], first.0[1], first.0[2], first.0[3], first.0[4], first.0[5], first.0[6],
-            ];
-            let Ok((ids, before)) = sim.reset(&mut robot, &settled, start, first.gripper(), seed)
-            else {
+            };
+            let run = if shift.abs() < 1e-9 {
+                Some(as_drawn)
+            } else if common_shift {
+                let shifted: Vec<Waypoint> = drawn
+                    .iter()
+                    .map(|w| {
+                        let mut w = *w;
+                        w.0[2] += shift;
+                        w
+                    })
+                    .collect();
+                self.set_up(&sim, &mut robot, &settled, &shifted, &timing, seed)
+            } else {
+                None
+            };
+            // Feasible as drawn; where the shifted copy cannot be set up, that decides.
+            let Some((ids, before, timed)) = run else {
                 verdicts.push(None);
                 continue;
-            };
-            let joints = robot.driver.state().map(|s| s.joints).unwrap_or_default();
-            let timed = match first_feasible(&robot, [shifted.as_slice()], &joints, &timing) {
-                Ok((timed, _)) if common_shift => timed,
-                // Feasible as drawn; the shifted copy cannot tell more.
-                _ => {
-                    verdicts.push(None);
-                    continue;
-                }
             };
             let outcome = sim
                 .run(&mut robot, ids, &before, &timed)
@@ -638,9 +630,10 @@ impl drom_dataset::Replay for SimReplay<'_> {
 }
 
 impl SimReplay<'_> {
-    /// Whether `waypoints`, as drawn, can be tracked from the configuration the simulator
-    /// starts the arm in at their first pose.
-    fn feasible(
+    /// Resets the simulator to `waypoints`' first pose with `objects` and times them
+    /// from the arm's configuration there: `None` when either is not possible.
+    #[allow(clippy::type_complexity)]
+    fn set_up(
         &self,
         sim: &SimSkill,
         robot: &mut Robot,
@@ -648,18 +641,22 @@ impl SimReplay<'_> {
         waypoints: &[Waypoint],
         timing: &TimingOptions,
         seed: u64,
-    ) -> Result<bool, String> {
-        let first = waypoints[0];
-        let start = [
-            first.0[0], first.0[1], first.0[2], first.0[3], first.0[4], first.0[5], first.0[6],
-        ];
-        if sim
-            .reset(robot, objects, start, first.gripper(), seed)
-            .is_err()
-        {
-            return Ok(false);
-        }
+    ) -> Option<(
+        BTreeMap<String, String>,
+        serde_json::Value,
+        drom_plugin_sdk::TimedTrajectory,
+    )> {
+        let first = waypoints.first()?;
+        let (ids, before) = sim
+            .reset(robot, objects, start_pose(first), first.gripper(), seed)
+            .ok()?;
         let joints = robot.driver.state().map(|s| s.joints).unwrap_or_default();
-        Ok(first_feasible(robot, [waypoints], &joints, timing).is_ok())
+        let (timed, _) = first_feasible(robot, [waypoints], &joints, timing).ok()?;
+        Some((ids, before, timed))
     }
+}
+
+/// A waypoint's pose as the simulator's reset takes it, `[x, y, z, qx, qy, qz, qw]`.
+fn start_pose(waypoint: &Waypoint) -> [f64; 7] {
+    std::array::from_fn(|i| waypoint.0[i])
 }

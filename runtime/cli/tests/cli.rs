@@ -114,6 +114,23 @@ fn augment_replays_a_simulated_skill_and_keeps_only_what_passed() {
 }
 
 #[test]
+fn train_refuses_a_learning_rate_that_is_not_positive_before_any_work() {
+    let home = tempfile::tempdir().unwrap();
+    let out = drom(
+        home.path(),
+        &root().join("skills"),
+        &["train", "--learning-rate", "0"],
+    );
+    assert!(!out.status.success());
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("--learning-rate") && err.contains("`0` is not a learning rate"),
+        "{err}"
+    );
+    assert!(!home.path().join("datasets").exists(), "it augmented first");
+}
+
+#[test]
 fn augment_refuses_an_unknown_skill_by_name() {
     let home = tempfile::tempdir().unwrap();
     let out = drom(
