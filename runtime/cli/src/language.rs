@@ -37,6 +37,13 @@ pub struct RouterArgs {
     /// Share of each skill's utterances held back for calibration.
     #[arg(long, default_value_t = 0.4)]
     calibration_fraction: f64,
+    /// Softmax temperature of the relative score that resolves a set of several skills.
+    #[arg(long, default_value_t = 0.05)]
+    temperature: f64,
+    /// Send every set of several skills to the planner instead of resolving it by the
+    /// relative score (the paper's rule).
+    #[arg(long)]
+    no_resolve: bool,
     /// Object ids in the scene that a request may name (comma-separated cubes).
     #[arg(long, default_value = DEFAULT_OBJECTS, value_delimiter = ',')]
     pub(crate) objects: Vec<String>,
@@ -73,6 +80,8 @@ impl RouterArgs {
             leave_one_out: self.leave_one_out,
             calibration_fraction: self.calibration_fraction,
             n_clusters: self.clusters,
+            temperature: self.temperature,
+            resolve: !self.no_resolve,
             ..ConformalOptions::default()
         }
     }
@@ -143,6 +152,19 @@ pub(crate) fn classify_with(
             reason: drom_language::PlannerReason::Compound,
         };
     }
+    if let Decision::Skill { skill } = &routing.decision
+        && let Some(why) = clauses_ask_for_several(encoder, router, text)?
+    {
+        tracing::debug!(
+            skill,
+            why,
+            request = text,
+            "one skill fits, but its clauses ask for several"
+        );
+        routing.decision = Decision::Planner {
+            reason: drom_language::PlannerReason::Compound,
+        };
+    }
     let mut args = BTreeMap::new();
     if let Decision::Skill { skill } = &routing.decision
         && let Some(skill) = skills.get(skill)
@@ -163,12 +185,73 @@ pub(crate) fn classify_with(
     Ok(Classified { routing, args })
 }
 
+/// Words and marks that join the clauses of a request.
+const CLAUSE_JOINERS: [&str; 4] = ["and", "then", "after", "afterwards"];
+
+/// The clauses of `text`, split at semicolons and joining words; one clause when
+/// nothing joins. Commas are left alone: they more often set off a remark ("the
+/// drawer's still open, shut it") than a second action.
+fn clauses(text: &str) -> Vec<String> {
+    let mut out = Vec::new();
+    for part in text.split(';') {
+        let mut clause: Vec<&str> = Vec::new();
+        for word in part.split_whitespace() {
+            let bare = word
+                .trim_matches(|c: char| !c.is_alphanumeric())
+                .to_lowercase();
+            if CLAUSE_JOINERS.contains(&bare.as_str()) {
+                if !clause.is_empty() {
+                    out.push(clause.join(" "));
+                }
+                clause.clear();
+            } else {
+                clause.push(word);
+            }
+        }
+        if !clause.is_empty() {
+            out.push(clause.join(" "));
+        }
+    }
+    out
+}
+
+/// Why the clauses of `text` ask for different skills, if they do: two clauses that
+/// each route to one skill, and not the same one ("pick up the cup and pour it into
+/// the bowl"). A clause that routes nowhere ("… and release it") says nothing.
+fn clauses_ask_for_several(
+    encoder: &Encoder,
+    router: &Router,
+    text: &str,
+) -> anyhow::Result<Option<String>> {
+    let clauses = clauses(text);
+    if clauses.len() < 2 {
+        return Ok(None);
+    }
+    let texts: Vec<&str> = clauses.iter().map(String::as_str).collect();
+    let mut routed: Vec<(&str, String)> = Vec::new();
+    for (clause, embedding) in texts.iter().zip(encoder.encode(&texts)?) {
+        if let Decision::Skill { skill } = router.route(&embedding).decision
+            && !routed.iter().any(|(_, s)| *s == skill)
+        {
+            routed.push((clause, skill));
+        }
+    }
+    Ok((routed.len() >= 2).then(|| {
+        routed
+            .iter()
+            .map(|(clause, skill)| format!("\"{clause}\" asks for `{skill}`"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    }))
+}
+
 /// Words that order actions: a request that uses one asks for several calls.
 const SEQUENCING_WORDS: [&str; 6] = ["then", "after", "afterwards", "before", "finally", "next"];
 
 /// Why `text` asks for more than one call of `skill`, if it does: it sequences actions
-/// ("… then close it"), names more of the scene's objects than the skill takes (one
-/// more when it starts holding something, which the request may name), or names a kind
+/// ("… then close it"), names more of the scene's objects than the skill takes (a skill
+/// that starts holding something is not told which: naming the held object too, as in
+/// "stack the red cube on the blue one", asks for it to be picked first), or names a kind
 /// of object the skill neither acts on nor speaks of in its examples ("… in the
 /// drawer" for pick_cube). Conformal
 /// prediction sees only how near the request is to each skill's examples, and a
@@ -216,7 +299,7 @@ fn beyond_one_call(
         .filter(|slot| slot.role == SlotRole::Parameter)
         .count();
     let named: Vec<&String> = objects.iter().filter(|id| mentions(id)).collect();
-    if named.len() > parameters + usize::from(holds) {
+    if named.len() > parameters {
         return Some(format!(
             "it names {} objects and `{}` takes {parameters}",
             named.len(),
@@ -266,7 +349,7 @@ pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
         println!(
             "{}",
             serde_json::to_string_pretty(
-                &json!({"request": args.request, "decision": result.routing.decision, "set": result.routing.set, "args": args_json(&result.args), "candidates": result.routing.candidates, "elapsed_ms": elapsed_ms})
+                &json!({"request": args.request, "decision": result.routing.decision, "set": result.routing.set, "resolved_from": result.routing.resolved_from, "args": args_json(&result.args), "candidates": result.routing.candidates, "elapsed_ms": elapsed_ms})
             )?
         );
         return Ok(ExitCode::SUCCESS);
@@ -285,6 +368,12 @@ pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
         ),
     }
     println!("prediction set: {{{}}}", result.routing.set.join(", "));
+    if let Some(set) = &result.routing.resolved_from {
+        println!(
+            "resolved from {{{}}}: the only member within its relative threshold",
+            set.join(", ")
+        );
+    }
     for (name, argument) in &result.args {
         match argument {
             Argument::Found(id) => println!("argument {name}: {id}"),
@@ -297,13 +386,18 @@ pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
             }
         }
     }
-    println!("{:<16} {:>7} {:>9}", "skill", "score", "threshold");
+    println!(
+        "{:<16} {:>7} {:>9} {:>8} {:>9}",
+        "skill", "score", "threshold", "relative", "threshold"
+    );
     for c in result.routing.candidates.iter().take(args.top) {
         println!(
-            "{:<16} {:>7.4} {:>9.4}{}",
+            "{:<16} {:>7.4} {:>9.4} {:>8.4} {:>9.4}{}",
             c.skill,
             c.score,
             c.threshold,
+            c.relative_score,
+            c.relative_threshold,
             if c.in_set { "  in set" } else { "" }
         );
     }
@@ -444,7 +538,7 @@ pub fn eval(cli: &Cli, args: &EvalLanguageArgs) -> anyhow::Result<ExitCode> {
             }
             Decision::Planner { reason } => json!({"route": "planner", "reason": reason}),
         };
-        records.push(json!({"text": text, "kind": kind, "decision": route, "set": result.routing.set, "right": right}));
+        records.push(json!({"text": text, "kind": kind, "decision": route, "set": result.routing.set, "resolved_from": result.routing.resolved_from, "right": right}));
     }
     let elapsed = started.elapsed().as_secs_f64();
 
@@ -577,6 +671,8 @@ fn args_match(found: &BTreeMap<String, Argument>, gold: &BTreeMap<String, String
         match (argument, wanted) {
             (Argument::Found(id), Some(w)) => id == w,
             (Argument::Found(_), None) => gold.is_empty(),
+            // The request names no object and the label gives none: saying so is right.
+            (Argument::Missing, None) => true,
             (_, _) => false,
         }
     })
@@ -627,6 +723,12 @@ mod tests {
                 "button",
                 "`then`",
             ),
+            // Naming the cube to be held asks for it to be picked first.
+            (
+                "put the red cube on the blue cube",
+                "stack_cube",
+                "2 objects",
+            ),
         ];
         for (text, skill, why) in several {
             let found = beyond(text, skill);
@@ -638,8 +740,6 @@ mod tests {
         let single = [
             ("pick up the green block", "pick_cube"),
             ("stack it on the blue block", "stack_cube"),
-            // The held cube may be named: whether it is held, the world decides.
-            ("put the red cube on the blue cube", "stack_cube"),
             (
                 "place the cube next to the drawer handle",
                 "place_in_drawer",
@@ -650,5 +750,19 @@ mod tests {
         for (text, skill) in single {
             assert_eq!(beyond(text, skill), None, "{text}");
         }
+    }
+
+    #[test]
+    fn requests_split_into_clauses_at_joining_words() {
+        assert_eq!(
+            clauses("open the drawer; put the cube in and then close it"),
+            ["open the drawer", "put the cube in", "close it"]
+        );
+        assert_eq!(
+            clauses("the drawer's open, shut it"),
+            ["the drawer's open, shut it"]
+        );
+        assert_eq!(clauses("press the button"), ["press the button"]);
+        assert_eq!(clauses("lift it, and, then stop"), ["lift it,", "stop"]);
     }
 }

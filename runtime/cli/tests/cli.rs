@@ -194,6 +194,20 @@ fn classify_routes_plain_requests_and_sends_the_impossible_to_the_planner() {
     assert_eq!(weather["decision"]["route"], "planner", "{weather}");
     assert_eq!(weather["decision"]["reason"], "no_skill_fits");
     assert_eq!(weather["set"].as_array().unwrap().len(), 0);
+    // Open and close sit side by side in the embedding: the set holds both, and the
+    // relative score resolves it to the one asked for.
+    for (request, skill) in [
+        ("please open the drawer", "open_drawer"),
+        ("please close the drawer", "close_drawer"),
+    ] {
+        let routed = classify(home.path(), request);
+        assert_eq!(routed["decision"]["skill"], skill, "{routed}");
+        assert!(routed["set"].as_array().unwrap().len() >= 2, "{routed}");
+        assert_eq!(routed["resolved_from"], routed["set"], "{routed}");
+    }
+    // Its clauses ask for two skills.
+    let two = classify(home.path(), "pick up the cup and pour it into the bowl");
+    assert_eq!(two["decision"]["reason"], "compound", "{two}");
     // Every skill's score and threshold are reported, so a user can see why.
     assert_eq!(weather["candidates"].as_array().unwrap().len(), 17);
     // The utterance embeddings were cached for the next call.

@@ -8,6 +8,15 @@
 //! share a "null" cluster that uses every score), and every skill takes its cluster's
 //! conformal quantile at level α, finite-sample corrected, as its threshold. A query's
 //! prediction set holds every skill whose score is within its threshold.
+//!
+//! Sentence embeddings place antonymous commands side by side ("open the drawer" is
+//! nearer "close the drawer" than most rewordings of itself), so a set often holds
+//! several skills for a plain single-skill request. A set of several is resolved by a
+//! second conformal score, calibrated the same way: the *relative* score
+//! `1 − softmax(max cos / T)` of the skill among all skills, i.e. how much nearer the
+//! query is to this skill's examples than to any other's. When exactly one member of
+//! the set is also within its relative threshold, the request routes to it; otherwise
+//! it stays ambiguous. The set itself, and so its coverage, is unchanged.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -36,6 +45,10 @@ pub struct ConformalOptions {
     /// Score every utterance against all the skill's others (jackknife) and keep every
     /// utterance as an example, instead of a held-back split.
     pub leave_one_out: bool,
+    /// Softmax temperature of the relative score (in cosine units).
+    pub temperature: f64,
+    /// Resolve a set of several skills by the relative score.
+    pub resolve: bool,
 }
 
 impl Default for ConformalOptions {
@@ -47,6 +60,8 @@ impl Default for ConformalOptions {
             min_calibration: 5,
             n_clusters: None,
             leave_one_out: false,
+            temperature: 0.05,
+            resolve: true,
         }
     }
 }
@@ -64,6 +79,12 @@ pub struct RouterSkill {
     pub cluster: Option<usize>,
     /// Its threshold λ_k: a query scoring at most this is in the set.
     pub threshold: f64,
+    /// Relative scores of the held-back utterances.
+    pub relative_scores: Vec<f64>,
+    /// Its cluster for the relative score.
+    pub relative_cluster: Option<usize>,
+    /// Its relative threshold: resolves a set of several.
+    pub relative_threshold: f64,
 }
 
 /// A calibrated router.
@@ -71,6 +92,10 @@ pub struct RouterSkill {
 pub struct Router {
     /// α it was calibrated at.
     pub alpha: f64,
+    /// Softmax temperature of the relative score.
+    pub temperature: f64,
+    /// Whether a set of several is resolved by the relative score.
+    pub resolve: bool,
     /// The skills, in the order given.
     pub skills: Vec<RouterSkill>,
 }
@@ -86,6 +111,10 @@ pub struct Candidate {
     pub threshold: f64,
     /// `score <= threshold`.
     pub in_set: bool,
+    /// The relative score: `1 − softmax(max cos / T)` of this skill among all.
+    pub relative_score: f64,
+    /// The skill's relative threshold.
+    pub relative_threshold: f64,
 }
 
 /// Where a request goes.
@@ -127,6 +156,9 @@ pub struct Routing {
     pub candidates: Vec<Candidate>,
     /// The decision.
     pub decision: Decision,
+    /// When a set of several was resolved to one skill by the relative score: the set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub resolved_from: Option<Vec<String>>,
 }
 
 /// Calibrates a router from every skill's utterance embeddings.
@@ -134,7 +166,7 @@ pub fn calibrate(
     skills: &[(String, Vec<Embedding>)],
     options: &ConformalOptions,
 ) -> Result<Router, LanguageError> {
-    let mut router_skills = Vec::with_capacity(skills.len());
+    let mut splits: Vec<Split> = Vec::with_capacity(skills.len());
     for (id, embeddings) in skills {
         let n = embeddings.len();
         if n < 2 {
@@ -151,44 +183,115 @@ pub fn calibrate(
         for i in (1..n).rev() {
             order.swap(i, rng.random_range(0..=i));
         }
-        let (examples, calibration_scores): (Vec<Embedding>, Vec<f64>) = if options.leave_one_out {
-            let scores = (0..n)
-                .map(|i| {
-                    1.0 - f64::from(
-                        embeddings
-                            .iter()
-                            .enumerate()
-                            .filter(|(j, _)| *j != i)
-                            .map(|(_, e)| cosine(&embeddings[i], e))
-                            .fold(f32::NEG_INFINITY, f32::max),
-                    )
-                })
-                .collect();
-            (embeddings.clone(), scores)
+        splits.push(if options.leave_one_out {
+            Split {
+                examples: embeddings.clone(),
+                held: (0..n).map(|i| (i, Some(i))).collect(),
+            }
         } else {
-            let examples: Vec<Embedding> = order[n_calibration..]
-                .iter()
-                .map(|&i| embeddings[i].clone())
-                .collect();
-            let scores = order[..n_calibration]
-                .iter()
-                .map(|&i| score(&embeddings[i], &examples))
-                .collect();
-            (examples, scores)
-        };
+            Split {
+                examples: order[n_calibration..]
+                    .iter()
+                    .map(|&i| embeddings[i].clone())
+                    .collect(),
+                held: order[..n_calibration].iter().map(|&i| (i, None)).collect(),
+            }
+        });
+    }
+    let mut router_skills = Vec::with_capacity(skills.len());
+    for (own, ((id, embeddings), split)) in skills.iter().zip(&splits).enumerate() {
+        let (calibration_scores, relative_scores): (Vec<f64>, Vec<f64>) = split
+            .held
+            .iter()
+            .map(|&(i, excluded)| {
+                let similarities: Vec<f64> = splits
+                    .iter()
+                    .enumerate()
+                    .map(|(k, other)| {
+                        let skip = if k == own { excluded } else { None };
+                        max_similarity(
+                            &embeddings[i],
+                            other
+                                .examples
+                                .iter()
+                                .enumerate()
+                                .filter(|(j, _)| Some(*j) != skip)
+                                .map(|(_, e)| e),
+                        )
+                    })
+                    .collect();
+                (
+                    1.0 - similarities[own],
+                    relative_score(&similarities, own, options.temperature),
+                )
+            })
+            .unzip();
         router_skills.push(RouterSkill {
             id: id.clone(),
-            examples,
+            examples: split.examples.clone(),
             calibration_scores,
             cluster: None,
             threshold: 0.0,
+            relative_scores,
+            relative_cluster: None,
+            relative_threshold: 0.0,
         });
     }
-    assign_thresholds(&mut router_skills, options);
+    let scores: Vec<&[f64]> = router_skills
+        .iter()
+        .map(|s| s.calibration_scores.as_slice())
+        .collect();
+    let similarity = clustered_thresholds(&scores, options);
+    let scores: Vec<&[f64]> = router_skills
+        .iter()
+        .map(|s| s.relative_scores.as_slice())
+        .collect();
+    let relative = clustered_thresholds(&scores, options);
+    for (skill, ((cluster, threshold), (relative_cluster, relative_threshold))) in router_skills
+        .iter_mut()
+        .zip(similarity.into_iter().zip(relative))
+    {
+        skill.cluster = cluster;
+        skill.threshold = threshold;
+        skill.relative_cluster = relative_cluster;
+        skill.relative_threshold = relative_threshold;
+    }
     Ok(Router {
         alpha: options.alpha,
+        temperature: options.temperature,
+        resolve: options.resolve,
         skills: router_skills,
     })
+}
+
+/// One skill's examples, and the utterances scored against them: an index into its
+/// utterances and, in leave-one-out, the example that utterance must not be compared with
+/// (itself).
+struct Split {
+    examples: Vec<Embedding>,
+    held: Vec<(usize, Option<usize>)>,
+}
+
+fn max_similarity<'a>(query: &[f32], examples: impl Iterator<Item = &'a Embedding>) -> f64 {
+    f64::from(
+        examples
+            .map(|e| cosine(query, e))
+            .fold(f32::NEG_INFINITY, f32::max),
+    )
+}
+
+/// `1 − softmax(similarities / T)[own]`: near 0 when skill `own` is clearly the nearest,
+/// near 1 when another skill's examples are clearly nearer.
+pub fn relative_score(similarities: &[f64], own: usize, temperature: f64) -> f64 {
+    let best = similarities
+        .iter()
+        .copied()
+        .fold(f64::NEG_INFINITY, f64::max);
+    let weights: Vec<f64> = similarities
+        .iter()
+        .map(|s| ((s - best) / temperature).exp())
+        .collect();
+    1.0 - weights[own] / weights.iter().sum::<f64>()
 }
 
 /// `1 − max cos(query, example)`.
@@ -203,16 +306,24 @@ pub fn score(query: &[f32], examples: &[Embedding]) -> f64 {
 impl Router {
     /// The prediction set of a query embedding and where it routes.
     pub fn route(&self, query: &[f32]) -> Routing {
+        let similarities: Vec<f64> = self
+            .skills
+            .iter()
+            .map(|s| max_similarity(query, s.examples.iter()))
+            .collect();
         let mut candidates: Vec<Candidate> = self
             .skills
             .iter()
-            .map(|s| {
-                let score = score(query, &s.examples);
+            .enumerate()
+            .map(|(i, s)| {
+                let score = 1.0 - similarities[i];
                 Candidate {
                     skill: s.id.clone(),
                     score,
                     threshold: s.threshold,
                     in_set: score <= s.threshold,
+                    relative_score: relative_score(&similarities, i, self.temperature),
+                    relative_threshold: s.relative_threshold,
                 }
             })
             .collect();
@@ -222,19 +333,36 @@ impl Router {
             .filter(|c| c.in_set)
             .map(|c| c.skill.clone())
             .collect();
-        let decision = match set.as_slice() {
-            [one] => Decision::Skill { skill: one.clone() },
-            [] => Decision::Planner {
-                reason: PlannerReason::NoSkillFits,
-            },
-            _ => Decision::Planner {
-                reason: PlannerReason::Ambiguous,
-            },
+        let resolved: Vec<&Candidate> = candidates
+            .iter()
+            .filter(|c| c.in_set && c.relative_score <= c.relative_threshold)
+            .collect();
+        let (decision, resolved_from) = match (set.as_slice(), resolved.as_slice()) {
+            ([one], _) => (Decision::Skill { skill: one.clone() }, None),
+            ([], _) => (
+                Decision::Planner {
+                    reason: PlannerReason::NoSkillFits,
+                },
+                None,
+            ),
+            (_, [one]) if self.resolve => (
+                Decision::Skill {
+                    skill: one.skill.clone(),
+                },
+                Some(set.clone()),
+            ),
+            _ => (
+                Decision::Planner {
+                    reason: PlannerReason::Ambiguous,
+                },
+                None,
+            ),
         };
         Routing {
             set,
             candidates,
             decision,
+            resolved_from,
         }
     }
 }
@@ -257,14 +385,19 @@ fn empirical_quantile(sorted: &[f64], level: f64) -> f64 {
     sorted[idx.min(sorted.len() - 1)]
 }
 
-fn assign_thresholds(skills: &mut [RouterSkill], options: &ConformalOptions) {
-    let eligible: Vec<usize> = (0..skills.len())
-        .filter(|&i| skills[i].calibration_scores.len() >= options.min_calibration)
+/// Each skill's cluster and threshold for one score: skills are clustered by the
+/// quantiles of their scores, and each takes its cluster's conformal quantile.
+fn clustered_thresholds(
+    scores: &[&[f64]],
+    options: &ConformalOptions,
+) -> Vec<(Option<usize>, f64)> {
+    let eligible: Vec<usize> = (0..scores.len())
+        .filter(|&i| scores[i].len() >= options.min_calibration)
         .collect();
     let features: Vec<[f64; 5]> = eligible
         .iter()
         .map(|&i| {
-            let mut sorted = skills[i].calibration_scores.clone();
+            let mut sorted = scores[i].to_vec();
             sorted.sort_by(f64::total_cmp);
             CLUSTER_LEVELS.map(|level| empirical_quantile(&sorted, level))
         })
@@ -274,30 +407,30 @@ fn assign_thresholds(skills: &mut [RouterSkill], options: &ConformalOptions) {
         .unwrap_or_else(|| (eligible.len() as f64).sqrt().round() as usize)
         .clamp(1, eligible.len().max(1));
     let labels = kmeans(&features, k, options.seed);
+    let mut clusters = vec![None; scores.len()];
     for (&skill, &label) in eligible.iter().zip(&labels) {
-        skills[skill].cluster = Some(label);
+        clusters[skill] = Some(label);
     }
-    let all_scores: Vec<f64> = skills
-        .iter()
-        .flat_map(|s| s.calibration_scores.iter().copied())
-        .collect();
+    let all_scores: Vec<f64> = scores.iter().flat_map(|s| s.iter().copied()).collect();
     let null_threshold = conformal_quantile(&all_scores, options.alpha);
     let cluster_thresholds: Vec<f64> = (0..k)
         .map(|c| {
-            let pooled: Vec<f64> = skills
+            let pooled: Vec<f64> = scores
                 .iter()
-                .filter(|s| s.cluster == Some(c))
-                .flat_map(|s| s.calibration_scores.iter().copied())
+                .zip(&clusters)
+                .filter(|(_, cluster)| **cluster == Some(c))
+                .flat_map(|(s, _)| s.iter().copied())
                 .collect();
             conformal_quantile(&pooled, options.alpha)
         })
         .collect();
-    for skill in skills.iter_mut() {
-        skill.threshold = match skill.cluster {
-            Some(c) => cluster_thresholds[c],
-            None => null_threshold,
-        };
-    }
+    clusters
+        .into_iter()
+        .map(|cluster| match cluster {
+            Some(c) => (Some(c), cluster_thresholds[c]),
+            None => (None, null_threshold),
+        })
+        .collect()
 }
 
 /// Lloyd's k-means with k-means++ seeding; deterministic for a seed.
@@ -449,6 +582,75 @@ mod tests {
             router.route(&classes[1]).decision,
             Decision::Skill { skill: "s1".into() }
         );
+    }
+
+    fn skill(id: &str, example: Embedding, threshold: f64, relative_threshold: f64) -> RouterSkill {
+        RouterSkill {
+            id: id.into(),
+            examples: vec![example],
+            calibration_scores: Vec::new(),
+            cluster: None,
+            threshold,
+            relative_scores: Vec::new(),
+            relative_cluster: None,
+            relative_threshold,
+        }
+    }
+
+    #[test]
+    fn a_set_of_several_resolves_to_the_one_member_within_its_relative_threshold() {
+        let unit = |y: f32| {
+            let n = (1.0 + y * y).sqrt();
+            vec![1.0 / n, y / n]
+        };
+        let mut router = Router {
+            alpha: 0.1,
+            temperature: 0.05,
+            resolve: true,
+            skills: vec![
+                skill("open", unit(0.2), 0.1, 0.5),
+                skill("close", unit(-0.2), 0.1, 0.5),
+            ],
+        };
+        // Both are within 0.1 of the query, but it is much nearer `open`.
+        let query = unit(0.15);
+        let routing = router.route(&query);
+        assert_eq!(routing.set.len(), 2);
+        assert_eq!(
+            routing.decision,
+            Decision::Skill {
+                skill: "open".into()
+            }
+        );
+        assert_eq!(
+            routing.resolved_from,
+            Some(vec!["open".into(), "close".into()])
+        );
+        // Halfway between, neither is clearly nearer: still ambiguous.
+        let halfway = router.route(&unit(0.0));
+        assert_eq!(
+            halfway.decision,
+            Decision::Planner {
+                reason: PlannerReason::Ambiguous
+            }
+        );
+        assert_eq!(halfway.resolved_from, None);
+        router.resolve = false;
+        assert_eq!(
+            router.route(&query).decision,
+            Decision::Planner {
+                reason: PlannerReason::Ambiguous
+            }
+        );
+    }
+
+    #[test]
+    fn relative_score_is_low_for_the_clearly_nearest_skill() {
+        let similarities = [0.9, 0.6, 0.5];
+        assert!(relative_score(&similarities, 0, 0.05) < 0.01);
+        assert!(relative_score(&similarities, 1, 0.05) > 0.99);
+        let tied = relative_score(&[0.8, 0.8], 0, 0.05);
+        assert!((tied - 0.5).abs() < 1e-12);
     }
 
     #[test]

@@ -29,7 +29,7 @@ mod weights;
 pub use args::{Argument, extract_argument};
 pub use conformal::{
     Candidate, ConformalOptions, Decision, PlannerReason, Router, RouterSkill, Routing, calibrate,
-    conformal_quantile, score,
+    conformal_quantile, relative_score, score,
 };
 pub use encoder::{
     EMBEDDING_DIM, Embedding, Encoder, MAX_TOKENS, MODEL_PACKAGE, cosine, default_model_dir,
