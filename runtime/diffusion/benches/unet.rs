@@ -74,6 +74,7 @@ fn bench(c: &mut Criterion) {
             objects: vec!["cube".into()],
             gripper_pattern: vec![-1, 1],
             max_step_m: 0.05,
+            start_orientation: None,
         }],
         skill_set_hash: String::new(),
         parameters: 0,

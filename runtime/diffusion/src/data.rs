@@ -28,6 +28,11 @@ pub struct SkillMeta {
     pub gripper_pattern: Vec<i8>,
     /// Longest step between consecutive waypoints seen in the data (m).
     pub max_step_m: f32,
+    /// The mean first-waypoint quaternion of the data (x, y, z, w), unit: the sign the
+    /// model learned starts in. `q` and `−q` are one rotation, but the model reads the
+    /// numbers, so a start is given the sign nearest this. Absent in older checkpoints.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub start_orientation: Option<[f32; 4]>,
 }
 
 /// Where a skill's data came from.
@@ -195,6 +200,7 @@ impl TrainingSet {
             .map(|(index, s)| SkillMeta {
                 gripper_pattern: majority_pattern(dataset, index),
                 max_step_m: max_step(dataset, index),
+                start_orientation: mean_start_orientation(dataset, index),
                 id: s.id,
                 folder_hash: s.folder_hash,
                 objects: s.objects,
@@ -249,6 +255,23 @@ fn majority_pattern(dataset: &Dataset, skill: usize) -> Vec<i8> {
         .max_by_key(|(_, c)| *c)
         .map(|(p, _)| p)
         .unwrap_or_default()
+}
+
+/// `None` when the starts' signs cancel out (no consistent convention to follow).
+fn mean_start_orientation(dataset: &Dataset, skill: usize) -> Option<[f32; 4]> {
+    let mut sum = [0f64; 4];
+    let mut count = 0usize;
+    for t in trajectories_of(dataset, skill) {
+        for (total, &q) in sum.iter_mut().zip(&t[3..7]) {
+            *total += f64::from(q);
+        }
+        count += 1;
+    }
+    let norm = sum.iter().map(|v| v * v).sum::<f64>().sqrt() / count.max(1) as f64;
+    (norm > 0.5).then(|| {
+        let length = sum.iter().map(|v| v * v).sum::<f64>().sqrt();
+        sum.map(|v| (v / length) as f32)
+    })
 }
 
 fn max_step(dataset: &Dataset, skill: usize) -> f32 {

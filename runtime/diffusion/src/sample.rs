@@ -156,6 +156,7 @@ impl DiffusionModel {
                 "the start pose or an object pose is not finite".into(),
             ));
         }
+        let start = &with_learned_sign(start, meta.start_orientation);
         let normalizer = &self.manifest.normalizer;
         let mut start_norm: Vec<f32> = start.0.iter().map(|&v| v as f32).collect();
         normalizer.normalize_waypoints(&mut start_norm);
@@ -232,6 +233,25 @@ impl DiffusionModel {
             .map(|t| postprocess(t, d, start))
             .collect())
     }
+}
+
+/// `start` with its quaternion negated when that puts it on the side of `reference`: a
+/// driver may report either sign, and a start of the other sign than the skill's data is,
+/// to the model, a start far away, which it answers with a jump.
+fn with_learned_sign(start: &Waypoint, reference: Option<[f32; 4]>) -> Waypoint {
+    let Some(reference) = reference else {
+        return *start;
+    };
+    let dot: f64 = start.0[3..7]
+        .iter()
+        .zip(reference)
+        .map(|(a, b)| a * f64::from(b))
+        .sum();
+    let mut aligned = *start;
+    if dot < 0.0 {
+        aligned.0[3..7].iter_mut().for_each(|v| *v = -*v);
+    }
+    aligned
 }
 
 fn inpaint(x: &mut [f32], start: &[f32], stride: usize) {

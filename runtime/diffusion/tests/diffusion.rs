@@ -302,6 +302,28 @@ fn inpainting_keeps_the_first_waypoint() {
 }
 
 #[test]
+fn a_start_of_either_quaternion_sign_gives_the_same_candidates() {
+    let (model, set) = untrained_model();
+    // Every synthetic start holds (1, 0, 0, 0): the sign the model learned.
+    let learned = set.skills[0].start_orientation.unwrap();
+    assert!((learned[0] - 1.0).abs() < 1e-6, "{learned:?}");
+    let objects = [ObjectPose {
+        position: [0.45, 0.0, 0.02],
+        yaw_rad: 0.2,
+    }];
+    let start = Waypoint([0.35, -0.05, 0.42, 0.9238795, 0.0, 0.3826834, 0.0, -1.0]);
+    let mut flipped = start;
+    flipped.0[3..7].iter_mut().for_each(|v| *v = -*v);
+    let a = model
+        .sample("reach", &embedding(1), &objects, &start, 3, 7)
+        .unwrap();
+    let b = model
+        .sample("reach", &embedding(1), &objects, &flipped, 3, 7)
+        .unwrap();
+    assert_eq!(a, b);
+}
+
+#[test]
 fn sampling_rejects_bad_requests() {
     let (model, _) = untrained_model();
     let one = [ObjectPose {
