@@ -20,6 +20,9 @@ const APPROACH_TOLERANCE_M: f64 = 0.003;
 const APPROACH_TOLERANCE_RAD: f64 = 2.0 * std::f64::consts::PI / 180.0;
 /// Approaches that turn the hand more than this go by way of the robot's home pose.
 const VIA_HOME_TURN_RAD: f64 = 45.0 * std::f64::consts::PI / 180.0;
+/// Largest joint step between the poses of a move home: fine enough that IK tracking the
+/// poses stays on the joint-space line.
+const HOME_JOINT_STEP_RAD: f64 = 0.02;
 
 /// What happens before a call asks for candidates.
 enum Approach {
@@ -248,7 +251,14 @@ impl RobotExecutor {
         let via_home = angle_rad > VIA_HOME_TURN_RAD;
         if via_home {
             let home = self.robot.spec.home;
-            self.move_clear(&home, &format!("going home before `{skill}`"))?;
+            let doing = format!("going home before `{skill}`");
+            let report = self.move_home(&home).map_err(|e| format!("{doing}: {e}"))?;
+            if !report.collisions.is_empty() {
+                return Err(format!(
+                    "{doing}, the arm hit {}",
+                    report.collisions.join(", ")
+                ));
+            }
         }
         self.move_clear(&target, &format!("moving to the start of `{skill}`"))?;
         tracing::debug!(skill, joints = ?self.state.joints, tcp = ?self.state.tcp, "at the skill's start");
@@ -304,6 +314,55 @@ impl RobotExecutor {
         Ok(report)
     }
 
+    /// To `home` along a straight line in joint space (to the home posture nearest the
+    /// middle of the joint ranges), sent as the poses that line passes through. Home is
+    /// far from where skills end, and a straight Cartesian line there from, say, a pulled
+    /// drawer's handle folds the elbow onto its stop on the way.
+    fn move_home(&mut self, home: &Pose) -> Result<drom_plugin_sdk::ExecutionReport, String> {
+        let Some(chain) = &self.robot.chain else {
+            return self.move_to(home);
+        };
+        let from = self.state.joints.clone();
+        let to = chain
+            .inverse(home, &chain.mid_range())
+            .map_err(|(_, (position, angle))| {
+                format!(
+                    "home is out of reach ({:.1} mm, {:.1}° away)",
+                    position * 1e3,
+                    angle.to_degrees()
+                )
+            })?;
+        if from.len() != to.len() {
+            return self.move_to(home);
+        }
+        let widest = from
+            .iter()
+            .zip(&to)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let n = ((widest / HOME_JOINT_STEP_RAD).ceil() as usize).max(8);
+        let waypoints: Vec<Waypoint> = (0..=n)
+            .map(|k| {
+                let s = k as f64 / n as f64;
+                let q: Vec<f64> = from.iter().zip(&to).map(|(a, b)| a + (b - a) * s).collect();
+                Waypoint::from_pose(&chain.forward(&q), self.gripper)
+            })
+            .collect();
+        let (trajectory, _) = first_feasible(
+            &self.robot,
+            [waypoints.as_slice()],
+            &self.state.joints,
+            &self.timing,
+        )?;
+        let report = self
+            .robot
+            .driver
+            .execute(&trajectory, &mut |_| drom_plugin_sdk::Flow::Continue)
+            .map_err(|e| format!("driver: {e}"))?;
+        self.refresh()?;
+        Ok(report)
+    }
+
     fn run_call(&mut self, call: &SkillCall, scene: &Scene) -> Result<Executed, String> {
         let skill = self
             .skills
@@ -333,6 +392,7 @@ impl RobotExecutor {
                 detail,
             } => (nominal, Some(grasp_offset), detail),
         };
+        tracing::debug!(skill = %call.skill, here = ?here, start = ?start, regrip = grasp_offset.is_some(), gripper = self.gripper, approach, "planning from");
         let start = Waypoint::from_pose(&start, self.gripper);
         let mut candidates: Vec<Vec<Waypoint>> = Vec::new();
         let mut refusals = Vec::new();
@@ -497,7 +557,7 @@ impl Executor for RobotExecutor {
 
     fn home(&mut self) -> Result<(), String> {
         let home = self.robot.spec.home;
-        let report = self.move_to(&home)?;
+        let report = self.move_home(&home)?;
         if !report.collisions.is_empty() {
             tracing::warn!(hit = ?report.collisions, "the arm touched something on its way home");
         }
