@@ -1104,6 +1104,17 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
                     .with_context(|| format!("{}:{number}: `plans`", args.data.display()))?;
                 ("task", Some(plans))
             };
+        // A single-skill request is said when its skill can run: "set the battery down"
+        // to a robot holding the battery. Judged in the world the shortest lead-up
+        // leaves, the request asks for that one call.
+        let world = match (kind, &gold) {
+            ("single", Some(plans)) => plans
+                .first()
+                .and_then(|plan| plan.first())
+                .and_then(|step| world_where_runnable(&world, step))
+                .unwrap_or_else(|| world.clone()),
+            _ => world.clone(),
+        };
         let started = Instant::now();
         let classified = language.classify(request)?;
         let produced: Option<Vec<PlanStep>> = match runnable_step(&classified, &world) {
@@ -1149,6 +1160,56 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+/// `world` with the facts that the shortest lead-up (at most three calls, found breadth
+/// first) to `step` leaves, so that `step` can run; `None` when none is found.
+fn world_where_runnable(world: &World, step: &PlanStep) -> Option<World> {
+    use drom_planner::semantics::{check, fact_text, state_after};
+    let calls: Vec<PlanStep> = world
+        .available()
+        .into_iter()
+        .flat_map(|skill| {
+            let action = skill.signature.id.clone();
+            match skill.signature.params.first() {
+                None => vec![PlanStep {
+                    action,
+                    object: None,
+                }],
+                Some((_, kind)) => world
+                    .scene
+                    .of_kind(kind)
+                    .map(|object| PlanStep {
+                        action: action.clone(),
+                        object: Some(object.id.0.clone()),
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    let mut frontier: Vec<Vec<PlanStep>> = vec![Vec::new()];
+    for _ in 0..=3 {
+        let mut next = Vec::new();
+        for lead_up in frontier {
+            let mut plan = lead_up.clone();
+            plan.push(step.clone());
+            if check(world, &plan).is_ok() {
+                let facts = state_after(world, &lead_up).ok()?;
+                let mut prepared = world.clone();
+                prepared.facts = facts.iter().map(fact_text).collect();
+                return Some(prepared);
+            }
+            for call in &calls {
+                let mut longer = lead_up.clone();
+                longer.push(call.clone());
+                if check(world, &longer).is_ok() {
+                    next.push(longer);
+                }
+            }
+        }
+        frontier = next;
+    }
+    None
 }
 
 #[derive(clap::Args)]
@@ -1532,6 +1593,43 @@ mod tests {
     fn table() -> SceneFile {
         let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/table.yaml");
         load_scene(&path).unwrap()
+    }
+
+    fn lab_world() -> World {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let robots = drom_core::robot::load_robots(&root.join("robots"));
+        let skills = drom_core::skill::load_skills(&root.join("skills"), &robots);
+        let specs: Vec<_> = skills.skills.iter().map(|s| s.spec.clone()).collect();
+        World::new(&specs, &load_scene(&root.join("scenes/lab.yaml")).unwrap())
+    }
+
+    #[test]
+    fn a_single_skill_request_is_judged_where_its_skill_can_run() {
+        let world = lab_world();
+        let facts = |action: &str, object: Option<&str>| {
+            let step = PlanStep {
+                action: action.into(),
+                object: object.map(String::from),
+            };
+            let mut facts = world_where_runnable(&world, &step).unwrap().facts;
+            facts.sort();
+            facts
+        };
+        assert_eq!(facts("pick_cube", Some("red")), ["hand_empty"]);
+        assert_eq!(facts("open_drawer", None), ["handle_grasped"]);
+        assert_eq!(facts("place_battery", None), ["holding_battery"]);
+        // The cube taken first is not the one to stack on.
+        let stack = facts("stack_cube", Some("red"));
+        assert!(
+            stack.len() == 1 && stack[0].starts_with("holding(") && stack[0] != "holding(red)",
+            "{stack:?}"
+        );
+        let drawer = facts("place_in_drawer", None);
+        assert!(drawer.contains(&"drawer_open".to_string()), "{drawer:?}");
+        assert!(
+            drawer.iter().any(|f| f.starts_with("holding(")),
+            "{drawer:?}"
+        );
     }
 
     #[test]

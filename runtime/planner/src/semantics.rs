@@ -156,6 +156,29 @@ fn simulate(world: &World, steps: &[PlanStep]) -> (Vec<BTreeSet<Fact>>, Option<U
     (before, None)
 }
 
+/// The facts after the plan runs, when every requirement holds on the way.
+pub fn state_after(world: &World, steps: &[PlanStep]) -> Result<BTreeSet<Fact>, Unmet> {
+    let (_, unmet) = simulate(world, steps);
+    if let Some(unmet) = unmet {
+        return Err(unmet);
+    }
+    let mut state = initial_state(world);
+    for step in steps {
+        if let Some(skill) = world.skill(&step.action) {
+            apply(world, skill, step, &mut state);
+        }
+    }
+    Ok(state)
+}
+
+/// A fact as a scene file writes it: `hand_empty`, `holding(red)`.
+pub fn fact_text((predicate, arg): &Fact) -> String {
+    match arg {
+        Some(id) => format!("{predicate}({id})"),
+        None => predicate.clone(),
+    }
+}
+
 /// Checks a plan against `requires` / `effects`.
 pub fn check(world: &World, steps: &[PlanStep]) -> Result<(), Unmet> {
     match simulate(world, steps).1 {
