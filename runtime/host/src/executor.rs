@@ -77,6 +77,9 @@ pub struct RobotExecutor {
     /// How many times to ask the source for candidates when none of a draw is feasible.
     draws: usize,
     frames: Option<std::path::PathBuf>,
+    /// The joints the arm started in, when its hand was then at the home pose: the home
+    /// posture the skills' simulated starts share.
+    home_joints: Option<Vec<f64>>,
     /// Every call executed, in order.
     pub log: Vec<Executed>,
     /// Pictures written (`frames`), in order.
@@ -136,6 +139,10 @@ impl RobotExecutor {
         let simulated = robot.driver.describe().is_ok_and(|d| d.simulated);
         let scene = scene_of(&mut robot)?;
         let gripper = initial_gripper(state.gripper);
+        let at_home = pose_of(&state);
+        let home_joints = (at_home.distance_m(&robot.spec.home) <= APPROACH_TOLERANCE_M
+            && at_home.angle_rad(&robot.spec.home) <= APPROACH_TOLERANCE_RAD)
+            .then(|| state.joints.clone());
         Ok(RobotExecutor {
             robot,
             skills,
@@ -148,6 +155,7 @@ impl RobotExecutor {
             simulated,
             draws: DEFAULT_DRAWS,
             frames: None,
+            home_joints,
             log: Vec::new(),
             pictures: Vec::new(),
         })
@@ -314,8 +322,9 @@ impl RobotExecutor {
         Ok(report)
     }
 
-    /// To `home` along a straight line in joint space (to the home posture nearest the
-    /// middle of the joint ranges), sent as the poses that line passes through. Home is
+    /// To `home` along a straight line in joint space (to the posture the arm started in
+    /// at home, else the home posture nearest the middle of the joint ranges), sent as
+    /// the poses that line passes through. Home is
     /// far from where skills end, and a straight Cartesian line there from, say, a pulled
     /// drawer's handle folds the elbow onto its stop on the way.
     fn move_home(&mut self, home: &Pose) -> Result<drom_plugin_sdk::ExecutionReport, String> {
@@ -323,15 +332,18 @@ impl RobotExecutor {
             return self.move_to(home);
         };
         let from = self.state.joints.clone();
-        let to = chain
-            .inverse(home, &chain.mid_range())
-            .map_err(|(_, (position, angle))| {
-                format!(
-                    "home is out of reach ({:.1} mm, {:.1}° away)",
-                    position * 1e3,
-                    angle.to_degrees()
-                )
-            })?;
+        let to = match &self.home_joints {
+            Some(joints) => joints.clone(),
+            None => chain
+                .inverse(home, &chain.mid_range())
+                .map_err(|(_, (position, angle))| {
+                    format!(
+                        "home is out of reach ({:.1} mm, {:.1}° away)",
+                        position * 1e3,
+                        angle.to_degrees()
+                    )
+                })?,
+        };
         if from.len() != to.len() {
             return self.move_to(home);
         }
