@@ -307,12 +307,14 @@ impl RobotExecutor {
                 Waypoint::from_pose(&pose, gripper)
             })
             .collect();
-        let (trajectory, _) = first_feasible(
-            &self.robot,
-            [waypoints.as_slice()],
-            &self.state.joints,
-            &self.timing,
-        )?;
+        self.send(&waypoints)
+    }
+
+    /// Times `waypoints` within the robot's limits from the current joints, runs them and
+    /// reads the new state.
+    fn send(&mut self, waypoints: &[Waypoint]) -> Result<drom_plugin_sdk::ExecutionReport, String> {
+        let (trajectory, _) =
+            first_feasible(&self.robot, [waypoints], &self.state.joints, &self.timing)?;
         let report = self
             .robot
             .driver
@@ -324,9 +326,9 @@ impl RobotExecutor {
 
     /// To `home` along a straight line in joint space (to the posture the arm started in
     /// at home, else the home posture nearest the middle of the joint ranges), sent as
-    /// the poses that line passes through. Home is
-    /// far from where skills end, and a straight Cartesian line there from, say, a pulled
-    /// drawer's handle folds the elbow onto its stop on the way.
+    /// the poses that line passes through. Home is far from where skills end, and a
+    /// straight Cartesian line there from, say, a pulled drawer's handle folds the elbow
+    /// onto its stop on the way.
     fn move_home(&mut self, home: &Pose) -> Result<drom_plugin_sdk::ExecutionReport, String> {
         let Some(chain) = &self.robot.chain else {
             return self.move_to(home);
@@ -360,19 +362,7 @@ impl RobotExecutor {
                 Waypoint::from_pose(&chain.forward(&q), self.gripper)
             })
             .collect();
-        let (trajectory, _) = first_feasible(
-            &self.robot,
-            [waypoints.as_slice()],
-            &self.state.joints,
-            &self.timing,
-        )?;
-        let report = self
-            .robot
-            .driver
-            .execute(&trajectory, &mut |_| drom_plugin_sdk::Flow::Continue)
-            .map_err(|e| format!("driver: {e}"))?;
-        self.refresh()?;
-        Ok(report)
+        self.send(&waypoints)
     }
 
     fn run_call(&mut self, call: &SkillCall, scene: &Scene) -> Result<Executed, String> {
