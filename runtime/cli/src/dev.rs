@@ -14,7 +14,7 @@ use std::process::ExitCode;
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, anyhow};
+use anyhow::{Context, anyhow, bail};
 use drom_core::SceneFile;
 use drom_core::plan::{PlanItem, PlanStep};
 use drom_core::robot::load_robots;
@@ -66,6 +66,10 @@ pub struct DevArgs {
     /// Fine-tune on datasets built without the simulator replay (as `drom augment --no-replay`).
     #[arg(long)]
     no_replay: bool,
+    /// Run each request on this robot's driver (`panda`: the MuJoCo simulator, reset to
+    /// the scene file before every request) instead of a dry run.
+    #[arg(long)]
+    robot: Option<String>,
     #[command(flatten)]
     llm: LlmArgs,
     #[command(flatten)]
@@ -237,6 +241,23 @@ struct Session {
     train_learning_rate: Option<f64>,
     auto_train: bool,
     train_replay: bool,
+    /// The robot requests run on, when the session has one.
+    robot: Option<Mutex<Attached>>,
+}
+
+/// A robot a session drives, with the model its candidates come from.
+struct Attached {
+    id: String,
+    /// `None` while an executor holds it.
+    robot: Option<drom_host::robot::Robot>,
+    /// The candidate source, with the checkpoint manifest's modification time and the
+    /// generation it was loaded for: a swapped checkpoint or a reloaded skill is picked up
+    /// on the next request.
+    source: Option<(
+        drom_host::executor::CandidateSource,
+        std::time::SystemTime,
+        u64,
+    )>,
 }
 
 pub fn run(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
@@ -265,6 +286,22 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
     let options = args.router.options();
     let started = Instant::now();
     let first = rebuild(None, &cli.skills, &cli.robots, &encoder, &options, &home)?;
+    let robot = match &args.robot {
+        Some(id) => {
+            let spec = first
+                .generation
+                .loaded
+                .robots
+                .get(id)
+                .with_context(|| format!("no robot `{id}` in {}", cli.robots.display()))?;
+            Some(Mutex::new(Attached {
+                id: id.clone(),
+                robot: Some(crate::sim::open_robot(spec)?),
+                source: None,
+            }))
+        }
+        None => None,
+    };
     let session = Arc::new(Session {
         skills_dir: cli.skills.clone(),
         robots_dir: cli.robots.clone(),
@@ -284,6 +321,7 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
         train_learning_rate: args.train_learning_rate,
         auto_train: !args.no_train,
         train_replay: !args.no_replay,
+        robot,
     });
     {
         let generation = session.snapshot();
@@ -967,11 +1005,95 @@ impl Session {
             .filter_map(|c| c["call"].as_str())
             .map(|c| c.split('(').next().unwrap_or(c).trim().to_string())
             .collect();
-        if let Some(note) = self.model_note(generation, &called) {
+        let note = self.model_note(generation, &called);
+        // A skill the model does not know yet gets "being learned", not a bad trajectory.
+        if let Some(attached) = &self.robot
+            && note.is_none()
+            && outcome["ok"] == json!(true)
+        {
+            let executed = self.run_on_robot(generation, attached, &script)?;
+            for key in ["robot", "ok", "calls", "error"] {
+                answer[key] = executed[key].clone();
+            }
+        }
+        if let Some(note) = note {
             answer["model"] = note;
         }
         answer["elapsed_ms"] = json!(ms(started.elapsed()));
         Ok(answer)
+    }
+}
+
+impl Session {
+    /// Runs a checked request script on the attached robot, the simulator reset to the
+    /// session's scene first, every call judged by its skill's `success.rhai` there.
+    fn run_on_robot(
+        &self,
+        generation: &Generation,
+        attached: &Mutex<Attached>,
+        script: &str,
+    ) -> anyhow::Result<Value> {
+        let host = script_host(&generation.loaded);
+        let checked = host
+            .check("request", script, &self.scene.scene)
+            .map_err(|failed| anyhow!("{failed}"))?;
+        let mut attached = attached.lock().unwrap_or_else(|poison| poison.into_inner());
+        let stamp = std::fs::metadata(model_dir().join("manifest.json"))
+            .and_then(|m| m.modified())
+            .context("running on a robot needs a trained diffusion model (`drom train`)")?;
+        let source = match attached.source.take() {
+            Some((source, loaded_at, version))
+                if loaded_at == stamp && version == generation.version =>
+            {
+                source
+            }
+            _ => {
+                let robots = load_robots(&self.robots_dir);
+                let skills = load_skills(&self.skills_dir, &robots);
+                let ready = crate::diffusion::ready_from(
+                    Loaded { robots, skills },
+                    &model_dir(),
+                    burn::prelude::Device::flex(),
+                    false,
+                )
+                .context("running on a robot needs a trained diffusion model (`drom train`)")?;
+                crate::sim::diffusion_source(ready, 10)
+            }
+        };
+        let mut robot = attached
+            .robot
+            .take()
+            .ok_or_else(|| anyhow!("the robot was lost by an earlier request"))?;
+        if drom_plugin_sdk::Driver::describe(&robot.driver).is_ok_and(|d| d.simulated)
+            && let Err(error) = crate::sim::reset_to_scene(&mut robot, &self.scene)
+        {
+            attached.robot = Some(robot);
+            attached.source = Some((source, stamp, generation.version));
+            return Err(error);
+        }
+        let executor = match drom_host::executor::RobotExecutor::new(
+            robot,
+            generation.loaded.skills.skills.clone(),
+            source,
+        ) {
+            Ok(executor) => executor,
+            Err(error) => bail!("the robot did not start: {error}"),
+        };
+        let (executor, result) = host.run(&checked, executor);
+        let calls: Vec<Value> = executor
+            .log
+            .iter()
+            .map(|e| json!({"step": e.call.step, "line": e.call.line, "call": e.call.display(), "success": e.outcome.success, "detail": e.outcome.detail}))
+            .collect();
+        let (robot, source) = executor.into_parts();
+        attached.robot = Some(robot);
+        attached.source = Some((source, stamp, generation.version));
+        Ok(json!({
+            "robot": attached.id,
+            "ok": result.is_ok(),
+            "calls": calls,
+            "error": result.err().map(|e| e.to_string()),
+        }))
     }
 }
 

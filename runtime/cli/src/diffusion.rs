@@ -504,17 +504,26 @@ pub(crate) fn ready(cli: &Cli, args: &ModelArgs) -> anyhow::Result<Ready> {
     if !cli.json {
         print_errors(&loaded);
     }
-    let dir = args.dir();
-    let device = args.device()?;
-    let (unet, manifest) = checkpoint::load(&dir, &device)?;
+    ready_from(loaded, &args.dir(), args.device()?, !cli.json)
+}
+
+/// The checkpoint in `dir` for the skills of `loaded`, on `device`; `warn` prints the
+/// skills changed since it was trained.
+pub(crate) fn ready_from(
+    loaded: Loaded,
+    dir: &Path,
+    device: Device,
+    warn: bool,
+) -> anyhow::Result<Ready> {
+    let (unet, manifest) = checkpoint::load(dir, &device)?;
     let registry: Vec<(String, String)> = loaded
         .skills
         .skills
         .iter()
         .map(|s| (s.spec.id.0.clone(), s.content_hash.clone()))
         .collect();
-    let diff = checkpoint::check_skill_set(&manifest, &dir, &registry)?;
-    if !diff.changed.is_empty() && !cli.json {
+    let diff = checkpoint::check_skill_set(&manifest, dir, &registry)?;
+    if !diff.changed.is_empty() && warn {
         eprintln!(
             "warning: changed since {} was trained: {} (retrain with `drom train`)",
             dir.display(),

@@ -435,3 +435,47 @@ fn a_new_skill_is_learned_in_the_background_and_its_checkpoint_swapped_in() {
     let after = session.ask("wave hello to the visitor");
     assert!(after.get("model").is_none(), "{after}");
 }
+
+#[test]
+fn a_session_with_a_robot_runs_each_request_in_the_simulator() {
+    let dir = tempfile::tempdir().unwrap();
+    let home = dir.path().join("home");
+    let skills = dir.path().join("skills");
+    copy_dir(&root().join("skills/pick_cube"), &skills.join("pick_cube"));
+    let scripts = dir.path().join("scripts");
+    std::fs::create_dir_all(&scripts).unwrap();
+    let mut train = Command::new(env!("CARGO_BIN_EXE_drom"));
+    train
+        .arg("--skills")
+        .arg(&skills)
+        .arg("--robots")
+        .arg(root().join("robots"))
+        .args(["train", "--epochs", "1", "--no-replay", "--config"])
+        .arg(root().join("tests/data/diffusion_tiny.yaml"))
+        .env("DROM_HOME", &home);
+    use_installed_models(&mut train);
+    let trained = train.output().unwrap();
+    assert!(
+        trained.status.success(),
+        "{}",
+        String::from_utf8_lossy(&trained.stderr)
+    );
+
+    let mut session = Session::start_with(
+        &home,
+        &skills,
+        &scripts,
+        &["--robot", "panda", "--no-train", "--no-watch"],
+    );
+    session.next(Duration::from_secs(120), "ready", |v| v["event"] == "ready");
+    let answer = session.ask("pick up the red cube");
+    assert_eq!(answer["robot"], "panda", "{answer}");
+    let calls = answer["calls"].as_array().unwrap();
+    assert_eq!(calls.len(), 1, "{answer}");
+    assert_eq!(calls[0]["call"], "pick_cube(\"red\")", "{answer}");
+    // The simulator's account: candidates tried, and the success check's verdict when one
+    // ran (a one-epoch model rarely gets that far).
+    let detail = calls[0]["detail"].as_str().unwrap();
+    assert!(detail.contains("candidate"), "{answer}");
+    assert_eq!(answer["ok"], calls[0]["success"], "{answer}");
+}
