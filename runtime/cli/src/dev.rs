@@ -23,7 +23,7 @@ use drom_dataset::{BuildOptions, Cache, SkillOutcome, build, drom_home};
 use drom_language::{Argument, ConformalOptions, Decision as Route, Encoder, router_for};
 use drom_planner::compile::{Body, Header, to_script};
 use drom_planner::{Decision, Planner};
-use drom_script::DryRun;
+use drom_script::{DryRun, Script, ScriptHost};
 use notify::{RecursiveMode, Watcher};
 use serde_json::{Value, json};
 use tokio::io::AsyncBufReadExt;
@@ -783,39 +783,53 @@ impl Session {
                 return json!({"script": name, "ok": false, "error": format!("cannot read {name}: {e}")});
             }
         };
-        let mut value = self.check_and_dry_run(generation, &name, &source);
+        let (mut value, _) = self.check_and_dry_run(generation, &name, &source);
         value["script"] = json!(name);
         value
     }
 
-    fn check_and_dry_run(&self, generation: &Generation, name: &str, source: &str) -> Value {
+    /// The report of checking and dry-running a script, and the host with the checked
+    /// script when both passed (for a run on the robot).
+    fn check_and_dry_run(
+        &self,
+        generation: &Generation,
+        name: &str,
+        source: &str,
+    ) -> (Value, Option<(ScriptHost, Script)>) {
         let host = script_host(&generation.loaded);
         let script = match host.check(name, source, &self.scene.scene) {
             Ok(script) => script,
             Err(failed) => {
-                return json!({
+                let report = json!({
                     "version": generation.version,
                     "ok": false,
                     "error": failed.to_string(),
                     "lines": failed.0.iter().map(|e| e.line).collect::<Vec<_>>(),
                 });
+                return (report, None);
             }
         };
         let dry_run = DryRun::new(self.scene.scene.clone(), home_pose(&generation.loaded));
         let (_, result) = host.run(&script, dry_run);
         match result {
-            Ok(report) => json!({
-                "version": generation.version,
-                "ok": true,
-                "calls": report.calls.iter().map(|(c, o)| json!({"step": c.step, "line": c.line, "call": c.display(), "success": o.success, "detail": o.detail})).collect::<Vec<_>>(),
-                "output": report.output,
-            }),
-            Err(error) => json!({
-                "version": generation.version,
-                "ok": false,
-                "error": error.to_string(),
-                "lines": [error.line],
-            }),
+            Ok(report) => (
+                json!({
+                    "version": generation.version,
+                    "ok": true,
+                    "calls": report.calls.iter().map(|(c, o)| json!({"step": c.step, "line": c.line, "call": c.display(), "success": o.success, "detail": o.detail})).collect::<Vec<_>>(),
+                    "output": report.output,
+                }),
+                Some((host, script)),
+            ),
+            Err(error) => (
+                json!({
+                    "version": generation.version,
+                    "ok": false,
+                    "error": error.to_string(),
+                    "lines": [error.line],
+                }),
+                None,
+            ),
         }
     }
 
@@ -991,7 +1005,7 @@ impl Session {
             }
         }
         let script = script.unwrap_or_default();
-        let outcome = self.check_and_dry_run(generation, "request", &script);
+        let (outcome, checked) = self.check_and_dry_run(generation, "request", &script);
         answer["script"] = json!(script);
         for key in ["ok", "calls", "error", "output"] {
             if let Some(v) = outcome.get(key) {
@@ -1009,9 +1023,9 @@ impl Session {
         // A skill the model does not know yet gets "being learned", not a bad trajectory.
         if let Some(attached) = &self.robot
             && note.is_none()
-            && outcome["ok"] == json!(true)
+            && let Some((host, checked)) = checked
         {
-            let executed = self.run_on_robot(generation, attached, &script)?;
+            let executed = self.run_on_robot(generation, attached, &host, &checked)?;
             for key in ["robot", "ok", "calls", "error"] {
                 answer[key] = executed[key].clone();
             }
@@ -1031,12 +1045,9 @@ impl Session {
         &self,
         generation: &Generation,
         attached: &Mutex<Attached>,
-        script: &str,
+        host: &ScriptHost,
+        checked: &Script,
     ) -> anyhow::Result<Value> {
-        let host = script_host(&generation.loaded);
-        let checked = host
-            .check("request", script, &self.scene.scene)
-            .map_err(|failed| anyhow!("{failed}"))?;
         let mut attached = attached.lock().unwrap_or_else(|poison| poison.into_inner());
         let stamp = std::fs::metadata(model_dir().join("manifest.json"))
             .and_then(|m| m.modified())
@@ -1048,12 +1059,23 @@ impl Session {
                 source
             }
             _ => {
-                let robots = load_robots(&self.robots_dir);
-                let skills = load_skills(&self.skills_dir, &robots);
+                // The generation's skills and robots, as requests see them (a folder that
+                // broke serves its last good version here too).
+                let loaded = Loaded {
+                    robots: drom_core::robot::RobotSet {
+                        robots: generation.loaded.robots.robots.clone(),
+                        errors: Vec::new(),
+                    },
+                    skills: drom_core::skill::SkillSet {
+                        skills: generation.loaded.skills.skills.clone(),
+                        errors: Vec::new(),
+                    },
+                };
                 let ready = crate::diffusion::ready_from(
-                    Loaded { robots, skills },
+                    loaded,
                     &model_dir(),
                     burn::prelude::Device::flex(),
+                    self.encoder.clone(),
                     false,
                 )
                 .context("running on a robot needs a trained diffusion model (`drom train`)")?;
@@ -1079,7 +1101,7 @@ impl Session {
             Ok(executor) => executor,
             Err(error) => bail!("the robot did not start: {error}"),
         };
-        let (executor, result) = host.run(&checked, executor);
+        let (executor, result) = host.run(checked, executor);
         let calls: Vec<Value> = executor
             .log
             .iter()

@@ -4,6 +4,7 @@
 use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
@@ -496,7 +497,7 @@ fn draw_losses(path: &Path, history: &[EpochRecord]) -> Result<(), Box<dyn std::
 pub(crate) struct Ready {
     pub(crate) loaded: Loaded,
     pub(crate) model: DiffusionModel,
-    pub(crate) encoder: Encoder,
+    pub(crate) encoder: Arc<Encoder>,
 }
 
 pub(crate) fn ready(cli: &Cli, args: &ModelArgs) -> anyhow::Result<Ready> {
@@ -504,15 +505,20 @@ pub(crate) fn ready(cli: &Cli, args: &ModelArgs) -> anyhow::Result<Ready> {
     if !cli.json {
         print_errors(&loaded);
     }
-    ready_from(loaded, &args.dir(), args.device()?, !cli.json)
+    let encoder = Arc::new(Encoder::load(
+        &default_model_dir(&drom_home()),
+        &Device::flex(),
+    )?);
+    ready_from(loaded, &args.dir(), args.device()?, encoder, !cli.json)
 }
 
-/// The checkpoint in `dir` for the skills of `loaded`, on `device`; `warn` prints the
-/// skills changed since it was trained.
+/// The checkpoint in `dir` for the skills of `loaded`, on `device`, with the sentence
+/// encoder that embeds requests; `warn` prints the skills changed since it was trained.
 pub(crate) fn ready_from(
     loaded: Loaded,
     dir: &Path,
     device: Device,
+    encoder: Arc<Encoder>,
     warn: bool,
 ) -> anyhow::Result<Ready> {
     let (unet, manifest) = checkpoint::load(dir, &device)?;
@@ -530,7 +536,6 @@ pub(crate) fn ready_from(
             diff.changed.join(", ")
         );
     }
-    let encoder = Encoder::load(&default_model_dir(&drom_home()), &Device::flex())?;
     Ok(Ready {
         loaded,
         model: DiffusionModel::new(unet, manifest, device),

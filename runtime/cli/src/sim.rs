@@ -243,7 +243,7 @@ impl Sampled {
 
 struct Generator {
     model: DiffusionModel,
-    encoder: Encoder,
+    encoder: std::sync::Arc<Encoder>,
     embeddings: BTreeMap<String, Vec<f32>>,
     /// Overrides every skill's `sampling.temperature`.
     temperature: Option<f64>,

@@ -1162,8 +1162,12 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
     Ok(ExitCode::SUCCESS)
 }
 
-/// `world` with the facts that the shortest lead-up (at most three calls, found breadth
-/// first) to `step` leaves, so that `step` can run; `None` when none is found.
+/// Longest lead-up [`world_where_runnable`] looks for.
+const LEAD_UP_CALLS: usize = 3;
+
+/// `world` with the facts that the shortest lead-up (at most [`LEAD_UP_CALLS`] calls,
+/// found breadth first) to `step` leaves, so that `step` can run; `None` when none is
+/// found.
 fn world_where_runnable(world: &World, step: &PlanStep) -> Option<World> {
     use drom_planner::semantics::{check, fact_text, state_after};
     let calls: Vec<PlanStep> = world
@@ -1188,7 +1192,7 @@ fn world_where_runnable(world: &World, step: &PlanStep) -> Option<World> {
         })
         .collect();
     let mut frontier: Vec<Vec<PlanStep>> = vec![Vec::new()];
-    for _ in 0..=3 {
+    for length in 0..=LEAD_UP_CALLS {
         let mut next = Vec::new();
         for lead_up in frontier {
             let mut plan = lead_up.clone();
@@ -1198,6 +1202,9 @@ fn world_where_runnable(world: &World, step: &PlanStep) -> Option<World> {
                 let mut prepared = world.clone();
                 prepared.facts = facts.iter().map(fact_text).collect();
                 return Some(prepared);
+            }
+            if length == LEAD_UP_CALLS {
+                continue;
             }
             for call in &calls {
                 let mut longer = lead_up.clone();

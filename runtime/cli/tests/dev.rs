@@ -133,6 +133,26 @@ fn skill_ids(answer: &Value) -> Vec<String> {
 }
 
 /// A skill the bundled set does not have: close_drawer's demos, its own words.
+/// A one-epoch checkpoint of the tiny test config for the skills in `skills`, in `home`.
+fn train_tiny_checkpoint(home: &Path, skills: &Path) {
+    let mut train = Command::new(env!("CARGO_BIN_EXE_drom"));
+    train
+        .arg("--skills")
+        .arg(skills)
+        .arg("--robots")
+        .arg(root().join("robots"))
+        .args(["train", "--epochs", "1", "--no-replay", "--config"])
+        .arg(root().join("tests/data/diffusion_tiny.yaml"))
+        .env("DROM_HOME", home);
+    use_installed_models(&mut train);
+    let trained = train.output().unwrap();
+    assert!(
+        trained.status.success(),
+        "{}",
+        String::from_utf8_lossy(&trained.stderr)
+    );
+}
+
 fn write_wave_skill(skills: &Path) -> PathBuf {
     let folder = skills.join("wave_hello");
     copy_dir(&root().join("skills/close_drawer"), &folder);
@@ -361,22 +381,7 @@ fn a_new_skill_is_learned_in_the_background_and_its_checkpoint_swapped_in() {
     let scripts = dir.path().join("scripts");
     std::fs::create_dir_all(&scripts).unwrap();
     // A tiny checkpoint of the two skills, for the session to fine-tune.
-    let mut train = Command::new(env!("CARGO_BIN_EXE_drom"));
-    train
-        .arg("--skills")
-        .arg(&skills)
-        .arg("--robots")
-        .arg(root().join("robots"))
-        .args(["train", "--epochs", "1", "--no-replay", "--config"])
-        .arg(root().join("tests/data/diffusion_tiny.yaml"))
-        .env("DROM_HOME", &home);
-    use_installed_models(&mut train);
-    let trained = train.output().unwrap();
-    assert!(
-        trained.status.success(),
-        "{}",
-        String::from_utf8_lossy(&trained.stderr)
-    );
+    train_tiny_checkpoint(&home, &skills);
 
     let mut session = Session::start_with(
         &home,
@@ -444,22 +449,7 @@ fn a_session_with_a_robot_runs_each_request_in_the_simulator() {
     copy_dir(&root().join("skills/pick_cube"), &skills.join("pick_cube"));
     let scripts = dir.path().join("scripts");
     std::fs::create_dir_all(&scripts).unwrap();
-    let mut train = Command::new(env!("CARGO_BIN_EXE_drom"));
-    train
-        .arg("--skills")
-        .arg(&skills)
-        .arg("--robots")
-        .arg(root().join("robots"))
-        .args(["train", "--epochs", "1", "--no-replay", "--config"])
-        .arg(root().join("tests/data/diffusion_tiny.yaml"))
-        .env("DROM_HOME", &home);
-    use_installed_models(&mut train);
-    let trained = train.output().unwrap();
-    assert!(
-        trained.status.success(),
-        "{}",
-        String::from_utf8_lossy(&trained.stderr)
-    );
+    train_tiny_checkpoint(&home, &skills);
 
     let mut session = Session::start_with(
         &home,

@@ -86,6 +86,22 @@ pub struct RobotExecutor {
     pub pictures: Vec<std::path::PathBuf>,
 }
 
+/// A move's report, refused as `doing` when it failed or the arm touched anything.
+fn clear_of_collisions(
+    report: Result<drom_plugin_sdk::ExecutionReport, String>,
+    doing: &str,
+) -> Result<(), String> {
+    let report = report.map_err(|e| format!("{doing}: {e}"))?;
+    if report.collisions.is_empty() {
+        Ok(())
+    } else {
+        Err(format!(
+            "{doing}, the arm hit {}",
+            report.collisions.join(", ")
+        ))
+    }
+}
+
 fn scene_of(robot: &mut Robot) -> Result<Scene, String> {
     let Some(perception) = robot.perception.as_mut() else {
         return Ok(Scene::default());
@@ -259,16 +275,11 @@ impl RobotExecutor {
         let via_home = angle_rad > VIA_HOME_TURN_RAD;
         if via_home {
             let home = self.robot.spec.home;
-            let doing = format!("going home before `{skill}`");
-            let report = self.move_home(&home).map_err(|e| format!("{doing}: {e}"))?;
-            if !report.collisions.is_empty() {
-                return Err(format!(
-                    "{doing}, the arm hit {}",
-                    report.collisions.join(", ")
-                ));
-            }
+            let report = self.move_home(&home);
+            clear_of_collisions(report, &format!("going home before `{skill}`"))?;
         }
-        self.move_clear(&target, &format!("moving to the start of `{skill}`"))?;
+        let report = self.move_to(&target);
+        clear_of_collisions(report, &format!("moving to the start of `{skill}`"))?;
         tracing::debug!(skill, joints = ?self.state.joints, tcp = ?self.state.tcp, "at the skill's start");
         Ok(Approach::FromHere(format!(
             "moved {:.1} cm and turned {:.0}° to the skill's start region{}; ",
@@ -276,19 +287,6 @@ impl RobotExecutor {
             angle_rad.to_degrees(),
             if via_home { " by way of home" } else { "" }
         )))
-    }
-
-    /// [`move_to`](Self::move_to), refused as `doing` when the arm touched anything.
-    fn move_clear(&mut self, to: &Pose, doing: &str) -> Result<(), String> {
-        let report = self.move_to(to).map_err(|e| format!("{doing}: {e}"))?;
-        if report.collisions.is_empty() {
-            Ok(())
-        } else {
-            Err(format!(
-                "{doing}, the arm hit {}",
-                report.collisions.join(", ")
-            ))
-        }
     }
 
     /// A straight Cartesian move from the current pose, gripper unchanged, timed within the

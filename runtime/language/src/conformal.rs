@@ -296,11 +296,7 @@ pub fn relative_score(similarities: &[f64], own: usize, temperature: f64) -> f64
 
 /// `1 − max cos(query, example)`.
 pub fn score(query: &[f32], examples: &[Embedding]) -> f64 {
-    let best = examples
-        .iter()
-        .map(|e| cosine(query, e))
-        .fold(f32::NEG_INFINITY, f32::max);
-    1.0 - f64::from(best)
+    1.0 - max_similarity(query, examples.iter())
 }
 
 impl Router {

@@ -131,9 +131,13 @@ pub(crate) fn apply(world: &World, skill: &SkillInfo, step: &PlanStep, state: &m
     }
 }
 
-/// Runs the plan symbolically; the state before each step, and the first unmet
-/// requirement if any. Steps of unknown skills change nothing (validation catches them).
-fn simulate(world: &World, steps: &[PlanStep]) -> (Vec<BTreeSet<Fact>>, Option<Unmet>) {
+/// Runs the plan symbolically: the state before each step, then the state after the
+/// last one or the first unmet requirement. Steps of unknown skills change nothing
+/// (validation catches them).
+fn simulate(
+    world: &World,
+    steps: &[PlanStep],
+) -> (Vec<BTreeSet<Fact>>, Result<BTreeSet<Fact>, Unmet>) {
     let mut state = initial_state(world);
     let mut before = Vec::with_capacity(steps.len());
     for (index, step) in steps.iter().enumerate() {
@@ -144,7 +148,7 @@ fn simulate(world: &World, steps: &[PlanStep]) -> (Vec<BTreeSet<Fact>>, Option<U
         if let Some((_, requirement)) = first_unmet(world, skill, step, &state) {
             return (
                 before,
-                Some(Unmet {
+                Err(Unmet {
                     step: index + 1,
                     action: step.action.clone(),
                     requirement,
@@ -153,22 +157,12 @@ fn simulate(world: &World, steps: &[PlanStep]) -> (Vec<BTreeSet<Fact>>, Option<U
         }
         apply(world, skill, step, &mut state);
     }
-    (before, None)
+    (before, Ok(state))
 }
 
 /// The facts after the plan runs, when every requirement holds on the way.
 pub fn state_after(world: &World, steps: &[PlanStep]) -> Result<BTreeSet<Fact>, Unmet> {
-    let (_, unmet) = simulate(world, steps);
-    if let Some(unmet) = unmet {
-        return Err(unmet);
-    }
-    let mut state = initial_state(world);
-    for step in steps {
-        if let Some(skill) = world.skill(&step.action) {
-            apply(world, skill, step, &mut state);
-        }
-    }
-    Ok(state)
+    simulate(world, steps).1
 }
 
 /// A fact as a scene file writes it: `hand_empty`, `holding(red)`.
@@ -181,10 +175,7 @@ pub fn fact_text((predicate, arg): &Fact) -> String {
 
 /// Checks a plan against `requires` / `effects`.
 pub fn check(world: &World, steps: &[PlanStep]) -> Result<(), Unmet> {
-    match simulate(world, steps).1 {
-        Some(unmet) => Err(unmet),
-        None => Ok(()),
-    }
+    simulate(world, steps).1.map(|_| ())
 }
 
 /// Checks a plan and, where a requirement is unmet, inserts the shortest chain (up to
@@ -205,8 +196,8 @@ pub fn complete(world: &World, steps: &[PlanStep]) -> Result<Vec<CheckedStep>, U
         .collect();
     for _ in 0..6 {
         let plain: Vec<PlanStep> = current.iter().map(|c| c.step.clone()).collect();
-        let (before, unmet) = simulate(world, &plain);
-        let Some(unmet) = unmet else {
+        let (before, outcome) = simulate(world, &plain);
+        let Err(unmet) = outcome else {
             return Ok(current);
         };
         let index = unmet.step - 1;
@@ -238,15 +229,15 @@ pub fn complete(world: &World, steps: &[PlanStep]) -> Result<Vec<CheckedStep>, U
             }
             let plain: Vec<PlanStep> = candidate.iter().map(|c| c.step.clone()).collect();
             match simulate(world, &plain).1 {
-                None => {
+                Ok(_) => {
                     fixed = Some(candidate);
                     break;
                 }
-                Some(next) if next.step > unmet.step + chain.len() => {
+                Err(next) if next.step > unmet.step + chain.len() => {
                     fixed = Some(candidate);
                     break;
                 }
-                Some(_) => {}
+                Err(_) => {}
             }
         }
         match fixed {
