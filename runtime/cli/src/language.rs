@@ -38,7 +38,7 @@ pub struct RouterArgs {
     #[arg(long, default_value_t = 0.4)]
     calibration_fraction: f64,
     /// Softmax temperature of the relative score that resolves a set of several skills.
-    #[arg(long, default_value_t = 0.05)]
+    #[arg(long, default_value_t = 0.05, value_parser = parse_temperature)]
     temperature: f64,
     /// Send every set of several skills to the planner instead of resolving it by the
     /// relative score (the paper's rule).
@@ -70,6 +70,16 @@ pub struct EvalLanguageArgs {
     /// Confusion-matrix heat map (default: `$DROM_HOME/eval/language_confusion.png`).
     #[arg(long)]
     png: Option<PathBuf>,
+}
+
+/// A softmax temperature: a finite number above zero.
+fn parse_temperature(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(t) if t.is_finite() && t > 0.0 => Ok(t),
+        _ => Err(format!(
+            "`{text}` is not a temperature (a number above 0, e.g. 0.05)"
+        )),
+    }
 }
 
 impl RouterArgs {

@@ -131,6 +131,22 @@ fn train_refuses_a_learning_rate_that_is_not_positive_before_any_work() {
 }
 
 #[test]
+fn classify_refuses_a_temperature_that_is_not_positive() {
+    let home = tempfile::tempdir().unwrap();
+    let out = drom(
+        home.path(),
+        &root().join("skills"),
+        &["classify", "open the drawer", "--temperature", "0"],
+    );
+    assert!(!out.status.success());
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("--temperature") && err.contains("`0` is not a temperature"),
+        "{err}"
+    );
+}
+
+#[test]
 fn augment_refuses_an_unknown_skill_by_name() {
     let home = tempfile::tempdir().unwrap();
     let out = drom(
