@@ -189,7 +189,7 @@ demo() {
     say "the main request, end to end in MuJoCo: route, plan, script, every step simulated"
     echo "\$ drom ask \"put the red cube in the drawer\" --robot panda"
     "$drom" ask "put the red cube in the drawer" --scene scenes/table.yaml --robot panda || true
-    say "done: datasets in $DROM_HOME/datasets, plots in $DROM_HOME/plots, model in $model, plans in scripts/plans"
+    say "done: datasets in $DROM_HOME/datasets, plots in $DROM_HOME/plots, model in $model, plans in scripts/plans, rerun recordings in $DROM_HOME/recordings"
 }
 
 tests() {

@@ -70,6 +70,9 @@ pub struct DevArgs {
     /// the scene file before every request) instead of a dry run.
     #[arg(long)]
     robot: Option<String>,
+    /// With `--robot`: record every request's run, or stream it to a viewer.
+    #[command(flatten)]
+    view: crate::view::ViewArgs,
     #[command(flatten)]
     llm: LlmArgs,
     #[command(flatten)]
@@ -258,6 +261,8 @@ struct Attached {
         std::time::SystemTime,
         u64,
     )>,
+    /// The rerun recording every request's run goes to, when one was asked for.
+    recorder: Option<Box<dyn drom_host::executor::Observer>>,
 }
 
 pub fn run(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
@@ -294,11 +299,19 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
                 .robots
                 .get(id)
                 .with_context(|| format!("no robot `{id}` in {}", cli.robots.display()))?;
+            let recorder = args
+                .view
+                .open("drom dev", None, cli.json)?
+                .map(|r| Box::new(r) as Box<dyn drom_host::executor::Observer>);
             Some(Mutex::new(Attached {
                 id: id.clone(),
                 robot: Some(crate::sim::open_robot(spec)?),
                 source: None,
+                recorder,
             }))
+        }
+        None if args.view != crate::view::ViewArgs::default() => {
+            bail!("--record and --viewer show runs on a robot: add --robot")
         }
         None => None,
     };
@@ -1093,7 +1106,7 @@ impl Session {
             attached.source = Some((source, stamp, generation.version));
             return Err(error);
         }
-        let executor = match drom_host::executor::RobotExecutor::new(
+        let mut executor = match drom_host::executor::RobotExecutor::new(
             robot,
             generation.loaded.skills.skills.clone(),
             source,
@@ -1101,7 +1114,11 @@ impl Session {
             Ok(executor) => executor,
             Err(error) => bail!("the robot did not start: {error}"),
         };
-        let (executor, result) = host.run(checked, executor);
+        if let Some(recorder) = attached.recorder.take() {
+            executor = executor.with_observer(recorder);
+        }
+        let (mut executor, result) = host.run(checked, executor);
+        attached.recorder = executor.take_observer();
         let calls: Vec<Value> = executor
             .log
             .iter()

@@ -30,6 +30,7 @@ mod plot;
 mod sim;
 mod skills;
 mod tasks;
+mod view;
 
 use std::path::PathBuf;
 use std::process::ExitCode;

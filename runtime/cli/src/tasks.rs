@@ -39,6 +39,8 @@ pub struct SceneArgs {
     /// file's objects) instead of a dry run.
     #[arg(long)]
     robot: Option<String>,
+    #[command(flatten)]
+    view: crate::view::ViewArgs,
 }
 
 #[derive(clap::Args, Clone)]
@@ -492,8 +494,8 @@ enum RunMode<'a> {
     Check,
     /// Record the calls (with trajectories when a model is trained); nothing moves.
     DryRun,
-    /// Run it on this robot's driver.
-    Robot(&'a str),
+    /// Run it on this robot's driver, recorded as asked.
+    Robot(&'a str, &'a crate::view::ViewArgs),
 }
 
 /// Runs a checked script on a robot: the diffusion model proposes, the host checks and
@@ -508,6 +510,7 @@ fn run_on_robot(
     scene: &SceneFile,
     model: &ModelArgs,
     robot_id: &str,
+    view: &crate::view::ViewArgs,
 ) -> anyhow::Result<ExitCode> {
     let spec = loaded
         .robots
@@ -528,12 +531,19 @@ fn run_on_robot(
         .context("running on a robot needs a trained diffusion model (`drom train`)")?;
     let source = crate::sim::diffusion_source(ready, 10);
     let skills = loaded.skills.skills.clone();
-    let frames = drom_home()
-        .join("frames")
-        .join(drom_planner::compile::slug(name));
-    let executor = drom_host::executor::RobotExecutor::new(robot, skills, source)
+    let slug = drom_planner::compile::slug(name);
+    let frames = drom_home().join("frames").join(&slug);
+    let recorder = view.open(
+        name,
+        Some(crate::view::default_recording(&drom_home(), &slug)),
+        cli.json,
+    )?;
+    let mut executor = drom_host::executor::RobotExecutor::new(robot, skills, source)
         .map_err(|e| anyhow::anyhow!(e))?
         .with_frames(frames.clone());
+    if let Some(recorder) = recorder {
+        executor = executor.with_observer(Box::new(recorder));
+    }
     let (executor, result) = host.run(script, executor);
     let calls: Vec<serde_json::Value> = executor
         .log
@@ -600,8 +610,10 @@ fn check_and_run(
         );
         return Ok(ExitCode::SUCCESS);
     }
-    if let RunMode::Robot(robot_id) = mode {
-        return run_on_robot(cli, loaded, &host, &script, name, scene, model, robot_id);
+    if let RunMode::Robot(robot_id, view) = mode {
+        return run_on_robot(
+            cli, loaded, &host, &script, name, scene, model, robot_id, view,
+        );
     }
     if !cli.json {
         eprintln!("no --robot given: running as a dry run (nothing moves)");
@@ -715,7 +727,7 @@ fn run_once(cli: &Cli, args: &RunArgs) -> anyhow::Result<ExitCode> {
         &args.model,
         match (args.check, args.dry_run, args.scene.robot.as_deref()) {
             (true, _, _) => RunMode::Check,
-            (false, false, Some(robot)) => RunMode::Robot(robot),
+            (false, false, Some(robot)) => RunMode::Robot(robot, &args.scene.view),
             _ => RunMode::DryRun,
         },
     )
@@ -817,7 +829,9 @@ fn save_and_run(
         args.scene
             .robot
             .as_deref()
-            .map_or(RunMode::DryRun, RunMode::Robot),
+            .map_or(RunMode::DryRun, |robot| {
+                RunMode::Robot(robot, &args.scene.view)
+            }),
     )
 }
 

@@ -451,11 +451,20 @@ fn a_session_with_a_robot_runs_each_request_in_the_simulator() {
     std::fs::create_dir_all(&scripts).unwrap();
     train_tiny_checkpoint(&home, &skills);
 
+    let recording = dir.path().join("session.rrd");
+    let recording_arg = recording.display().to_string();
     let mut session = Session::start_with(
         &home,
         &skills,
         &scripts,
-        &["--robot", "panda", "--no-train", "--no-watch"],
+        &[
+            "--robot",
+            "panda",
+            "--no-train",
+            "--no-watch",
+            "--record",
+            &recording_arg,
+        ],
     );
     session.next(Duration::from_secs(120), "ready", |v| v["event"] == "ready");
     let answer = session.ask("pick up the red cube");
@@ -468,4 +477,9 @@ fn a_session_with_a_robot_runs_each_request_in_the_simulator() {
     let detail = calls[0]["detail"].as_str().unwrap();
     assert!(detail.contains("candidate"), "{answer}");
     assert_eq!(answer["ok"], calls[0]["success"], "{answer}");
+    // The run went to the session's rerun recording (its contents: drom-viewer's tests).
+    drop(session);
+    let bytes = std::fs::read(&recording).unwrap();
+    assert!(bytes.starts_with(b"RRF2"), "not an rrd file");
+    assert!(bytes.len() > 10_000, "only {} bytes recorded", bytes.len());
 }

@@ -58,7 +58,40 @@ pub struct Executed {
     pub samples: Vec<[f64; 9]>,
     /// Every candidate considered, best first.
     pub candidates: Vec<Vec<Waypoint>>,
+    /// The arm's joints when the trajectory was sent; empty when none was.
+    pub start_joints: Vec<f64>,
 }
+
+/// The world at one instant, as a live view draws it.
+#[derive(Debug)]
+pub struct Moment<'a> {
+    /// The objects.
+    pub scene: &'a Scene,
+    /// The hand.
+    pub tcp: Pose,
+    /// The gripper as last commanded, −1 open / +1 closed.
+    pub gripper: f64,
+    /// The arm as a line through its joints, base to TCP; empty without kinematics.
+    pub arm: Vec<[f64; 3]>,
+    /// The simulator's picture of it, when the executor writes frames.
+    pub picture: Option<&'a std::path::Path>,
+}
+
+/// The arm along an executed call: its line at sample times (seconds from the call's
+/// start), fine enough to animate.
+pub type ArmMotion = Vec<(f64, Vec<[f64; 3]>)>;
+
+/// What a live view (a rerun recording, say) is told as the executor runs.
+pub trait Observer: Send {
+    /// The world before the first call.
+    fn start(&mut self, moment: &Moment<'_>);
+    /// A call done or refused: what was considered and sent, the arm on the way, and the
+    /// world after.
+    fn call(&mut self, executed: &Executed, motion: &ArmMotion, after: &Moment<'_>);
+}
+
+/// Arm frames per call an observer is given at most: smooth enough to watch, cheap to solve.
+const OBSERVED_ARM_FRAMES: usize = 60;
 
 /// Runs skill calls on a robot.
 pub struct RobotExecutor {
@@ -84,6 +117,8 @@ pub struct RobotExecutor {
     pub log: Vec<Executed>,
     /// Pictures written (`frames`), in order.
     pub pictures: Vec<std::path::PathBuf>,
+    observer: Option<Box<dyn Observer>>,
+    started: bool,
 }
 
 /// A move's report, refused as `doing` when it failed or the arm touched anything.
@@ -174,6 +209,8 @@ impl RobotExecutor {
             home_joints,
             log: Vec::new(),
             pictures: Vec::new(),
+            observer: None,
+            started: false,
         })
     }
 
@@ -189,6 +226,61 @@ impl RobotExecutor {
     pub fn with_frames(mut self, dir: std::path::PathBuf) -> RobotExecutor {
         self.frames = Some(dir);
         self
+    }
+
+    /// Tells `observer` the world before the first call and every call after it.
+    pub fn with_observer(mut self, observer: Box<dyn Observer>) -> RobotExecutor {
+        self.observer = Some(observer);
+        self
+    }
+
+    /// The observer back, to keep it across runs.
+    pub fn take_observer(&mut self) -> Option<Box<dyn Observer>> {
+        self.observer.take()
+    }
+
+    fn moment<'a>(&'a self, picture: Option<&'a std::path::Path>) -> Moment<'a> {
+        Moment {
+            scene: &self.scene,
+            tcp: pose_of(&self.state),
+            gripper: self.gripper,
+            arm: self
+                .robot
+                .chain
+                .as_ref()
+                .map(|chain| chain.link_origins(&self.state.joints))
+                .unwrap_or_default(),
+            picture,
+        }
+    }
+
+    /// The arm along the trajectory `executed` sent, solved from the joints it started at.
+    fn arm_motion(&self, executed: &Executed) -> ArmMotion {
+        let Some(chain) = &self.robot.chain else {
+            return Vec::new();
+        };
+        if executed.samples.is_empty() || executed.start_joints.len() != chain.dof() {
+            return Vec::new();
+        }
+        let stride = executed.samples.len().div_ceil(OBSERVED_ARM_FRAMES).max(1);
+        let mut joints = executed.start_joints.clone();
+        let mut motion = Vec::new();
+        for (index, sample) in executed.samples.iter().enumerate() {
+            if index % stride != 0 && index + 1 != executed.samples.len() {
+                continue;
+            }
+            let pose = Pose::from_xyz_quat(
+                [sample[1], sample[2], sample[3]],
+                [sample[4], sample[5], sample[6], sample[7]],
+            );
+            // A pose the solver misses still has its closest configuration: good enough
+            // to draw.
+            joints = chain
+                .inverse(&pose, &joints)
+                .unwrap_or_else(|(best, _)| best);
+            motion.push((sample[0], chain.link_origins(&joints)));
+        }
+        motion
     }
 
     fn picture(&mut self, name: &str) {
@@ -464,6 +556,7 @@ impl RobotExecutor {
         {
             ids.insert("held".to_string(), held.to_string());
         }
+        let start_joints = self.state.joints.clone();
         let report = self
             .robot
             .driver
@@ -522,37 +615,49 @@ impl RobotExecutor {
             },
             samples: trajectory.samples().to_vec(),
             candidates,
+            start_joints,
         })
     }
 }
 
 impl Executor for RobotExecutor {
     fn execute(&mut self, call: &SkillCall, scene: &Scene) -> Result<Outcome, String> {
-        if self.pictures.is_empty() {
+        if !self.started {
+            self.started = true;
+            let pictures = self.pictures.len();
             self.picture("start");
+            if let Some(mut observer) = self.observer.take() {
+                let picture = self.pictures.get(pictures).cloned();
+                observer.start(&self.moment(picture.as_deref()));
+                self.observer = Some(observer);
+            }
         }
         let executed = self.run_call(call, scene);
+        let pictures = self.pictures.len();
         self.picture(&call.skill);
-        match executed {
-            Ok(executed) => {
-                let outcome = executed.outcome.clone();
-                self.log.push(executed);
-                Ok(outcome)
-            }
-            Err(error) => {
-                self.log.push(Executed {
-                    call: call.clone(),
-                    outcome: Outcome {
-                        success: false,
-                        detail: error.clone(),
-                        end_pose: None,
-                    },
-                    samples: Vec::new(),
-                    candidates: Vec::new(),
-                });
-                Err(error)
-            }
+        let result = match &executed {
+            Ok(executed) => Ok(executed.outcome.clone()),
+            Err(error) => Err(error.clone()),
+        };
+        let executed = executed.unwrap_or_else(|error| Executed {
+            call: call.clone(),
+            outcome: Outcome {
+                success: false,
+                detail: error,
+                end_pose: None,
+            },
+            samples: Vec::new(),
+            candidates: Vec::new(),
+            start_joints: Vec::new(),
+        });
+        if let Some(mut observer) = self.observer.take() {
+            let motion = self.arm_motion(&executed);
+            let picture = self.pictures.get(pictures).cloned();
+            observer.call(&executed, &motion, &self.moment(picture.as_deref()));
+            self.observer = Some(observer);
         }
+        self.log.push(executed);
+        result
     }
 
     fn home(&mut self) -> Result<(), String> {

@@ -247,6 +247,19 @@ impl Chain {
         to_pose(&self.forward_frames(q).1)
     }
 
+    /// The origins of the joints and the TCP at `q`, base to tip: the arm drawn as a line.
+    pub fn link_origins(&self, q: &[f64]) -> Vec<[f64; 3]> {
+        let (frames, tcp) = self.forward_frames(q);
+        frames
+            .iter()
+            .chain(std::iter::once(&tcp))
+            .map(|frame| {
+                let t = frame.translation.vector;
+                [t.x, t.y, t.z]
+            })
+            .collect()
+    }
+
     /// Joint frames (world) and the TCP frame.
     fn forward_frames(&self, q: &[f64]) -> (Vec<Isometry3<f64>>, Isometry3<f64>) {
         let mut frames = Vec::with_capacity(self.dof());
