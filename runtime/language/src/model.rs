@@ -1,7 +1,7 @@
 //! all-MiniLM-L6-v2: a 6-layer BERT encoder, mean pooling over the attention mask and L2
 //! normalisation, as sentence-transformers computes it. Inference only (no dropout).
 
-use burn::nn::{Embedding, LayerNorm, Linear};
+use burn::nn::{Embedding, LayerNorm};
 use burn::prelude::*;
 use burn::tensor::activation::{gelu, softmax};
 
@@ -38,16 +38,49 @@ impl Default for MiniLmConfig {
     }
 }
 
+/// Token counts up to this go through [`Dense`]'s weight-first product.
+const WEIGHT_FIRST_MAX_TOKENS: usize = 64;
+
+/// A dense layer kept in both layouts. A short request's 42 MB of weights are read once
+/// per pass and each used for only a dozen tokens: as the left operand (`W·xᵀ`) gemm
+/// streams them through its packing; as the right one (`x·W`) the same product takes
+/// about 1.6× longer (9.1 vs 4.6 ms for the 36 products of one pass at 12 tokens,
+/// one thread). Large batches are faster the usual way round.
+#[derive(Module, Debug)]
+pub struct Dense {
+    /// `[in, out]`.
+    pub(crate) in_out: Tensor<2>,
+    /// `[out, in]`.
+    pub(crate) out_in: Tensor<2>,
+    /// `[out]`.
+    pub(crate) bias: Tensor<1>,
+}
+
+impl Dense {
+    /// `[batch, length, in]` → `[batch, length, out]`.
+    pub fn forward(&self, x: Tensor<3>) -> Tensor<3> {
+        let [batch, length, width] = x.dims();
+        let out = self.bias.dims()[0];
+        let flat = x.reshape([batch * length, width]);
+        let product = if batch * length <= WEIGHT_FIRST_MAX_TOKENS {
+            self.out_in.clone().matmul(flat.transpose()).transpose()
+        } else {
+            flat.matmul(self.in_out.clone())
+        };
+        (product + self.bias.clone().unsqueeze()).reshape([batch, length, out])
+    }
+}
+
 /// One transformer layer.
 #[derive(Module, Debug)]
 pub struct Layer {
-    pub(crate) query: Linear,
-    pub(crate) key: Linear,
-    pub(crate) value: Linear,
-    pub(crate) attention_output: Linear,
+    pub(crate) query: Dense,
+    pub(crate) key: Dense,
+    pub(crate) value: Dense,
+    pub(crate) attention_output: Dense,
     pub(crate) attention_norm: LayerNorm,
-    pub(crate) intermediate: Linear,
-    pub(crate) output: Linear,
+    pub(crate) intermediate: Dense,
+    pub(crate) output: Dense,
     pub(crate) output_norm: LayerNorm,
 }
 

@@ -3,13 +3,13 @@
 use std::path::Path;
 
 use burn::module::Param;
-use burn::nn::{Embedding, LayerNorm, LayerNormConfig, Linear};
+use burn::nn::{Embedding, LayerNorm, LayerNormConfig};
 use burn::prelude::*;
 use safetensors::SafeTensors;
 use safetensors::tensor::Dtype;
 
 use crate::LanguageError;
-use crate::model::{Layer, MiniLm, MiniLmConfig};
+use crate::model::{Dense, Layer, MiniLm, MiniLmConfig};
 
 struct Weights<'a> {
     path: &'a Path,
@@ -56,9 +56,9 @@ impl Weights<'_> {
     }
 
     /// PyTorch stores `[out, in]`; burn's `Linear` multiplies by `[in, out]`.
-    fn linear(&self, prefix: &str, d_in: usize, d_out: usize) -> Result<Linear, LanguageError> {
-        // Transposed here, on the bytes: a transposed view would be a strided matmul
-        // operand on every forward pass.
+    fn linear(&self, prefix: &str, d_in: usize, d_out: usize) -> Result<Dense, LanguageError> {
+        // Both layouts on the bytes: a transposed view would be a strided matmul operand on
+        // every forward pass.
         let out_in = self.raw(&format!("{prefix}.weight"), &[d_out, d_in])?;
         let mut in_out = vec![0f32; d_in * d_out];
         for o in 0..d_out {
@@ -66,11 +66,10 @@ impl Weights<'_> {
                 in_out[i * d_out + o] = out_in[o * d_in + i];
             }
         }
-        let weight = Tensor::from_data(TensorData::new(in_out, [d_in, d_out]), self.device);
-        let bias = self.vector(&format!("{prefix}.bias"), d_out)?;
-        Ok(Linear {
-            weight: Param::from_tensor(weight),
-            bias: Some(Param::from_tensor(bias)),
+        Ok(Dense {
+            in_out: Tensor::from_data(TensorData::new(in_out, [d_in, d_out]), self.device),
+            out_in: Tensor::from_data(TensorData::new(out_in, [d_out, d_in]), self.device),
+            bias: self.vector(&format!("{prefix}.bias"), d_out)?,
         })
     }
 
