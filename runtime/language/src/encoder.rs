@@ -7,7 +7,7 @@ use sha2::{Digest, Sha256};
 use tokenizers::{PaddingParams, PaddingStrategy, Tokenizer, TruncationParams};
 
 use crate::LanguageError;
-use crate::model::{MiniLm, MiniLmConfig};
+use crate::model::{MiniLm, MiniLmConfig, WEIGHT_FIRST_MAX_TOKENS};
 use crate::weights::load_minilm;
 
 /// Embedding width.
@@ -37,6 +37,10 @@ pub struct Encoder {
     tokenizer: Tokenizer,
     model: MiniLm,
     device: Device,
+    /// Short inputs run on one thread: a pass over a dozen tokens is bound by reading
+    /// the weights, and waking a second thread for each of its ~150 operations costs
+    /// more than it gives (batch 1: 7.1 ms on one thread, 9.8 ms on two).
+    short_inputs: Option<rayon::ThreadPool>,
 }
 
 impl Encoder {
@@ -62,10 +66,17 @@ impl Encoder {
             ..PaddingParams::default()
         }));
         let model = load_minilm(&model_path, &MiniLmConfig::default(), device)?;
+        // Without the pool short inputs only run on every thread, as long ones do.
+        let short_inputs = rayon::ThreadPoolBuilder::new()
+            .num_threads(1)
+            .thread_name(|_| "minilm-short".to_string())
+            .build()
+            .ok();
         Ok(Encoder {
             tokenizer,
             model,
             device: device.clone(),
+            short_inputs,
         })
     }
 
@@ -109,7 +120,11 @@ impl Encoder {
         }
         let ids = Tensor::<2, Int>::from_data(TensorData::new(ids, [batch, length]), &self.device);
         let mask = Tensor::<2>::from_data(TensorData::new(mask, [batch, length]), &self.device);
-        let out = self.model.forward(ids, mask).into_data();
+        let forward = || self.model.forward(ids, mask).into_data();
+        let out = match &self.short_inputs {
+            Some(pool) if batch * length <= WEIGHT_FIRST_MAX_TOKENS => pool.install(forward),
+            _ => forward(),
+        };
         let values: Vec<f32> = out
             .as_slice::<f32>()
             .map_err(|e| LanguageError::Tokenizer(format!("reading embeddings: {e:?}")))?

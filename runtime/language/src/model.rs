@@ -39,7 +39,7 @@ impl Default for MiniLmConfig {
 }
 
 /// Token counts up to this go through [`Dense`]'s weight-first product.
-const WEIGHT_FIRST_MAX_TOKENS: usize = 64;
+pub(crate) const WEIGHT_FIRST_MAX_TOKENS: usize = 64;
 
 /// A dense layer kept in both layouts. A short request's 42 MB of weights are read once
 /// per pass and each used for only a dozen tokens: as the left operand (`W·xᵀ`) gemm
