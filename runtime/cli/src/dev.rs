@@ -310,9 +310,6 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
                 recorder,
             }))
         }
-        None if args.view != crate::view::ViewArgs::default() => {
-            bail!("--record and --viewer show runs on a robot: add --robot")
-        }
         None => None,
     };
     let session = Arc::new(Session {

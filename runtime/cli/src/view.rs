@@ -9,12 +9,18 @@ use drom_viewer::{Recorder, Sink};
 pub struct ViewArgs {
     /// Write the rerun recording (scene, candidates, executed trajectories, frames) to
     /// this `.rrd` file; open it with `rerun FILE`.
-    #[arg(long, value_name = "FILE")]
+    #[arg(long, value_name = "FILE", requires = "robot")]
     pub record: Option<PathBuf>,
     /// Stream to a rerun viewer as it runs: alone, one started from PATH
     /// (`pip install rerun-sdk==0.36.3`); with an address, the viewer listening there
     /// (`rerun+http://127.0.0.1:9876/proxy`).
-    #[arg(long, value_name = "URL", num_args = 0..=1, default_missing_value = "spawn")]
+    #[arg(
+        long,
+        value_name = "URL",
+        num_args = 0..=1,
+        default_missing_value = "spawn",
+        requires = "robot"
+    )]
     pub viewer: Option<String>,
 }
 

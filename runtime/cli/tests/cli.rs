@@ -696,3 +696,18 @@ fn a_bad_planner_eval_line_is_named_before_any_model_runs() {
         "{stderr}"
     );
 }
+
+#[test]
+fn recording_without_a_robot_is_refused_before_any_work() {
+    let home = tempfile::tempdir().unwrap();
+    for args in [
+        &["run", "scripts/stack.rhai", "--record", "stack.rrd"][..],
+        &["dev", "--viewer"][..],
+    ] {
+        let out = drom(home.path(), &root().join("skills"), args);
+        assert!(!out.status.success(), "{args:?} ran");
+        let err = text(&out.stderr);
+        assert!(err.contains("--robot"), "{args:?}: {err}");
+    }
+    assert!(!home.path().join("recordings").exists());
+}

@@ -283,16 +283,15 @@ impl RobotExecutor {
         motion
     }
 
-    fn picture(&mut self, name: &str) {
-        let Some(dir) = &self.frames else {
-            return;
-        };
+    /// The picture written, if any.
+    fn picture(&mut self, name: &str) -> Option<std::path::PathBuf> {
+        let dir = self.frames.as_ref()?;
         if !self.simulated {
-            return;
+            return None;
         }
         if let Err(error) = std::fs::create_dir_all(dir) {
             tracing::warn!(%error, dir = %dir.display(), "cannot create the frames folder");
-            return;
+            return None;
         }
         let path = dir.join(format!("step_{:02}_{name}.png", self.pictures.len()));
         match self
@@ -300,8 +299,14 @@ impl RobotExecutor {
             .driver
             .query(&json!({"render": {"path": path.display().to_string()}}))
         {
-            Ok(_) => self.pictures.push(path),
-            Err(error) => tracing::warn!(%error, "no picture"),
+            Ok(_) => {
+                self.pictures.push(path.clone());
+                Some(path)
+            }
+            Err(error) => {
+                tracing::warn!(%error, "no picture");
+                None
+            }
         }
     }
 
@@ -624,17 +629,14 @@ impl Executor for RobotExecutor {
     fn execute(&mut self, call: &SkillCall, scene: &Scene) -> Result<Outcome, String> {
         if !self.started {
             self.started = true;
-            let pictures = self.pictures.len();
-            self.picture("start");
+            let picture = self.picture("start");
             if let Some(mut observer) = self.observer.take() {
-                let picture = self.pictures.get(pictures).cloned();
                 observer.start(&self.moment(picture.as_deref()));
                 self.observer = Some(observer);
             }
         }
         let executed = self.run_call(call, scene);
-        let pictures = self.pictures.len();
-        self.picture(&call.skill);
+        let picture = self.picture(&call.skill);
         let result = match &executed {
             Ok(executed) => Ok(executed.outcome.clone()),
             Err(error) => Err(error.clone()),
@@ -652,7 +654,6 @@ impl Executor for RobotExecutor {
         });
         if let Some(mut observer) = self.observer.take() {
             let motion = self.arm_motion(&executed);
-            let picture = self.pictures.get(pictures).cloned();
             observer.call(&executed, &motion, &self.moment(picture.as_deref()));
             self.observer = Some(observer);
         }

@@ -39,7 +39,7 @@ pub struct Encoder {
     device: Device,
     /// Short inputs run on one thread: a pass over a dozen tokens is bound by reading
     /// the weights, and waking a second thread for each of its ~150 operations costs
-    /// more than it gives (batch 1: 7.1 ms on one thread, 9.8 ms on two).
+    /// more than it gives (batch 1 in one bench run: 6.3 ms on one thread, 8.0 on two).
     short_inputs: Option<rayon::ThreadPool>,
 }
 
@@ -66,7 +66,7 @@ impl Encoder {
             ..PaddingParams::default()
         }));
         let model = load_minilm(&model_path, &MiniLmConfig::default(), device)?;
-        // Without the pool short inputs only run on every thread, as long ones do.
+        // A pool that cannot be built leaves short inputs on every thread, as long ones.
         let short_inputs = rayon::ThreadPoolBuilder::new()
             .num_threads(1)
             .thread_name(|_| "minilm-short".to_string())

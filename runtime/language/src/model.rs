@@ -38,7 +38,7 @@ impl Default for MiniLmConfig {
     }
 }
 
-/// Token counts up to this go through [`Dense`]'s weight-first product.
+/// Token counts up to this go through [`Dense`]'s weight-first product, on one thread.
 pub(crate) const WEIGHT_FIRST_MAX_TOKENS: usize = 64;
 
 /// A dense layer kept in both layouts. A short request's 42 MB of weights are read once

@@ -55,7 +55,7 @@ impl Weights<'_> {
         ))
     }
 
-    /// PyTorch stores `[out, in]`; burn's `Linear` multiplies by `[in, out]`.
+    /// PyTorch stores `[out, in]`; `Dense` keeps that and its transpose.
     fn linear(&self, prefix: &str, d_in: usize, d_out: usize) -> Result<Dense, LanguageError> {
         // Both layouts on the bytes: a transposed view would be a strided matmul operand on
         // every forward pass.

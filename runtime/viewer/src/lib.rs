@@ -235,16 +235,20 @@ impl Recorder {
         );
     }
 
+    fn tcp(&self, position: [f32; 3]) {
+        self.log(
+            "world/tcp",
+            &Points3D::new([position])
+                .with_colors([Color::from_rgb(255, 140, 0)])
+                .with_radii([0.015]),
+        );
+    }
+
     fn moment(&self, moment: &Moment<'_>) {
         self.scene(moment.scene);
         self.arm(&moment.arm);
         let p = moment.tcp.position;
-        self.log(
-            "world/tcp",
-            &Points3D::new([[p.x as f32, p.y as f32, p.z as f32]])
-                .with_colors([Color::from_rgb(255, 140, 0)])
-                .with_radii([0.015]),
-        );
+        self.tcp([p.x as f32, p.y as f32, p.z as f32]);
         self.log("gripper", &Scalars::single(moment.gripper));
         if let Some(picture) = moment.picture {
             match EncodedImage::from_file(picture) {
@@ -314,12 +318,7 @@ impl Observer for Recorder {
         // The hand and the gripper along the motion, then the arm where the solver put it.
         for sample in &executed.samples {
             self.at(sample[0]);
-            self.log(
-                "world/tcp",
-                &Points3D::new([[sample[1] as f32, sample[2] as f32, sample[3] as f32]])
-                    .with_colors([Color::from_rgb(255, 140, 0)])
-                    .with_radii([0.015]),
-            );
+            self.tcp([sample[1] as f32, sample[2] as f32, sample[3] as f32]);
             self.log("gripper", &Scalars::single(sample[8]));
         }
         for (t, line) in motion {
