@@ -11,6 +11,7 @@
 //! - [`plan`]: plans (Appendix B JSON plus a `for_each` loop form) and their expansion.
 //! - [`semantics`]: a skill's symbolic `requires` / `effects`, for plan checking.
 //! - [`robot`]: `robots/<id>/robot.yaml`, the robot's declared workspace and home pose.
+//! - [`parallel`]: two halves of a batch at the same time, for neural passes on the CPU.
 //! - [`Error`]: one error type that always says where (file, line, field) and what.
 //!
 //! What it deliberately does not do: DMPs, learning, plotting or talking to robots.
@@ -30,6 +31,7 @@
 mod error;
 pub mod fs;
 pub mod hash;
+pub mod parallel;
 pub mod plan;
 mod pose;
 pub mod robot;

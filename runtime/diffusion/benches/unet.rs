@@ -1,16 +1,21 @@
 //! The diffusion model at the paper's size (MPD's U-Net, 32 → 256 channels, H = 64):
 //! one denoiser forward at batch 10, a full 10-candidate 25-step DDIM sample, and one
-//! Adam training step at batch 32.
+//! Adam training step at batch 32 as `drom train` takes it.
 #![allow(clippy::unwrap_used, clippy::expect_used)]
 
-use burn::optim::{AdamConfig, GradientsParams};
+use burn::optim::AdamConfig;
 use burn::prelude::*;
 use criterion::{Criterion, criterion_group, criterion_main};
 use drom_core::{ObjectPose, Waypoint};
 use drom_diffusion::checkpoint::{CHECKPOINT_FORMAT, CheckpointManifest};
 use drom_diffusion::model::{OBJECT_FEATURES, timestep_embedding};
 use drom_diffusion::normalize::Normalizer;
-use drom_diffusion::{Conditioning, Config, DiffusionModel, SkillMeta, StopReason, TemporalUnet};
+use drom_diffusion::{
+    Conditioning, Config, DiffusionModel, NoiseSchedule, SkillConditioning, SkillMeta, StopReason,
+    TemporalUnet, TrainBatch, TrainingSet, loss_and_gradients,
+};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 
 const BATCH_SAMPLE: usize = 10;
 const BATCH_TRAIN: usize = 32;
@@ -101,27 +106,40 @@ fn bench(c: &mut Criterion) {
         })
     });
 
+    // The training step `drom train` takes: a batch drawn from a data set (random
+    // trajectories here), its loss and gradients (halves in parallel on the CPU), Adam.
     let ad = device.clone().autodiff();
+    let mut rng = ChaCha8Rng::seed_from_u64(7);
+    let mut uniform =
+        |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+    let k = m.max_objects;
+    let set = TrainingSet {
+        horizon: m.horizon,
+        dim: m.state_dim,
+        max_objects: k,
+        n: BATCH_TRAIN,
+        trajectories: uniform(BATCH_TRAIN * m.horizon * m.state_dim),
+        objects: uniform(BATCH_TRAIN * k * OBJECT_FEATURES),
+        object_absent: vec![false; BATCH_TRAIN * k],
+        skill_index: vec![0; BATCH_TRAIN],
+        skills: sampler.manifest.skills.clone(),
+        conditioning: vec![SkillConditioning {
+            id: "pick_cube".into(),
+            description: uniform(m.language_dim),
+            utterances: vec![uniform(m.language_dim)],
+        }],
+        normalizer: sampler.manifest.normalizer.clone(),
+        skill_set_hash: String::new(),
+    };
+    let schedule = NoiseSchedule::new(&config.diffusion);
+    let indices: Vec<usize> = (0..BATCH_TRAIN).collect();
+    let batch = TrainBatch::draw(&set, &indices, &schedule, &config, &mut rng);
     let mut train_model = Some(TemporalUnet::new(m, &ad));
     let mut optimizer = AdamConfig::new().init();
-    let xt = Tensor::<3>::random(
-        [BATCH_TRAIN, m.horizon, m.state_dim],
-        burn::tensor::Distribution::Normal(0.0, 1.0),
-        &ad,
-    );
-    let noise = Tensor::<3>::random(
-        [BATCH_TRAIN, m.horizon, m.state_dim],
-        burn::tensor::Distribution::Normal(0.0, 1.0),
-        &ad,
-    );
-    let tt = timestep_embedding(&[30; BATCH_TRAIN], m.base_channels, &ad);
-    let cond_t = conditioning(&config, BATCH_TRAIN, &ad);
     group.bench_function("train_step_batch32", |b| {
         b.iter(|| {
             let model = train_model.take().unwrap();
-            let diff = model.forward(xt.clone(), tt.clone(), &cond_t) - noise.clone();
-            let loss = (diff.clone() * diff).mean();
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
+            let (_, grads) = loss_and_gradients(&model, &batch, &config, &ad);
             train_model = Some(optimizer.step(1e-4, model, grads));
         })
     });

@@ -12,6 +12,7 @@ mod error;
 pub mod eval;
 pub mod model;
 pub mod normalize;
+mod parallel;
 pub mod rank;
 pub mod sample;
 pub mod schedule;
@@ -27,4 +28,7 @@ pub use model::{Conditioning, TemporalUnet};
 pub use rank::{Candidate, RankLimits, Ranked, Rejection, rank};
 pub use sample::{DiffusionModel, SampleOptions};
 pub use schedule::NoiseSchedule;
-pub use train::{EpochRecord, StopReason, TrainObserver, TrainOptions, TrainOutcome, train};
+pub use train::{
+    EpochRecord, StopReason, TrainBatch, TrainObserver, TrainOptions, TrainOutcome,
+    loss_and_gradients, train,
+};

@@ -7,6 +7,8 @@
 //! (position + yaw as sin/cos, projected, plus a learned slot embedding so the model
 //! knows which role each object plays). Absent objects are masked out of attention.
 
+use crate::config::UnetConfig;
+use crate::parallel;
 use burn::module::Param;
 use burn::nn::attention::{CrossAttention, CrossAttentionConfig};
 use burn::nn::conv::{Conv1d, Conv1dConfig, ConvTranspose1d, ConvTranspose1dConfig};
@@ -14,9 +16,16 @@ use burn::nn::{
     GroupNorm, GroupNormConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig1d,
 };
 use burn::prelude::*;
-use burn::tensor::activation::mish;
 
-use crate::config::UnetConfig;
+/// Mish, `x·tanh(softplus(x))`, with one exponential: `tanh(ln(1 + eˣ)) = n / (n + 2)` with
+/// `n = eˣ(eˣ + 2)`. burn's `mish` takes an exp, a log1p and a tanh per element, which were a
+/// quarter of a forward pass on the CPU.
+pub fn mish<const D: usize>(x: Tensor<D>) -> Tensor<D> {
+    // Past 20, n / (n + 2) is 1 in f32; the clamp keeps n finite.
+    let e = x.clone().clamp_max(20.0).exp();
+    let n = e.clone() * e.add_scalar(2.0);
+    x * n.clone() / n.add_scalar(2.0)
+}
 
 /// Features per object token before projection: x, y, z (normalised), sin yaw, cos yaw.
 pub const OBJECT_FEATURES: usize = 5;
@@ -244,7 +253,37 @@ impl TemporalUnet {
     }
 
     /// As [`forward`](Self::forward) with precomputed context tokens (constant while sampling).
+    ///
+    /// Without autodiff on the CPU, the batch's two halves run at the same time (see
+    /// [`parallel`](crate::parallel)); training cuts its batches itself, around `backward`.
     pub fn forward_with_context(
+        &self,
+        x: Tensor<3>,
+        t_embedding: Tensor<2>,
+        context: Tensor<3>,
+        mask: Tensor<2, Bool>,
+    ) -> Tensor<3> {
+        let device = x.device();
+        let cut = if device.is_autodiff() {
+            None
+        } else {
+            parallel::split_point(x.dims()[0], &device)
+        };
+        let Some(at) = cut else {
+            return self.forward_batch(x, t_embedding, context, mask);
+        };
+        let (x_a, x_b) = parallel::halves(x, at);
+        let (t_a, t_b) = parallel::halves(t_embedding, at);
+        let (c_a, c_b) = parallel::halves(context, at);
+        let (m_a, m_b) = parallel::bool_halves(mask, at);
+        let (a, b) = parallel::join(
+            || self.forward_batch(x_a, t_a, c_a, m_a),
+            || self.forward_batch(x_b, t_b, c_b, m_b),
+        );
+        Tensor::cat(vec![a, b], 0)
+    }
+
+    fn forward_batch(
         &self,
         x: Tensor<3>,
         t_embedding: Tensor<2>,
@@ -305,4 +344,77 @@ pub fn timestep_embedding(steps: &[usize], dim: usize, device: &Device) -> Tenso
         data.resize(data.len() + (dim - 2 * half), 0.0);
     }
     Tensor::<2>::from_data(TensorData::new(data, [steps.len(), dim]), device)
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+
+    #[test]
+    fn one_exponential_mish_is_mish() {
+        let xs: Vec<f32> = (-400..=400).map(|i| i as f32 * 0.1).collect();
+        let device = Device::flex();
+        let n = xs.len();
+        let fast = mish(Tensor::<1>::from_data(
+            TensorData::new(xs.clone(), [n]),
+            &device,
+        ))
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap();
+        for (&x, &y) in xs.iter().zip(&fast) {
+            let reference = x as f64 * (x as f64).exp().ln_1p().tanh();
+            assert!(
+                (y as f64 - reference).abs() <= 1e-6 * (1.0 + reference.abs()),
+                "mish({x}) = {y}, expected {reference}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_batch_cut_in_halves_gives_what_each_item_gives_alone() {
+        let config = crate::config::UnetConfig::tiny();
+        let device = Device::flex();
+        device.seed(2);
+        let model = TemporalUnet::new(&config, &device);
+        let b = 5;
+        let random = |shape: [usize; 3]| {
+            Tensor::<3>::random(shape, burn::tensor::Distribution::Normal(0.0, 1.0), &device)
+        };
+        let x = random([b, config.horizon, config.state_dim]);
+        let cond = Conditioning {
+            language: random([b, 1, config.language_dim]).reshape([b, config.language_dim]),
+            objects: random([b, config.max_objects, OBJECT_FEATURES]),
+            object_absent: Tensor::<2, Bool>::from_data(
+                TensorData::new(
+                    (0..b * config.max_objects).map(|i| i % 2 == 1).collect(),
+                    [b, config.max_objects],
+                ),
+                &device,
+            ),
+        };
+        let steps: Vec<usize> = (0..b).map(|i| 10 * i).collect();
+        let t = timestep_embedding(&steps, config.base_channels, &device);
+        assert_eq!(parallel::split_point(b, &device), Some(3));
+        let batched = model.forward(x.clone(), t.clone(), &cond);
+        for i in 0..b {
+            let one = |t: Tensor<3>| t.narrow(0, i, 1);
+            let alone = model.forward(
+                one(x.clone()),
+                t.clone().narrow(0, i, 1),
+                &Conditioning {
+                    language: cond.language.clone().narrow(0, i, 1),
+                    objects: one(cond.objects.clone()),
+                    object_absent: cond.object_absent.clone().narrow(0, i, 1),
+                },
+            );
+            let gap: f32 = (batched.clone().narrow(0, i, 1) - alone)
+                .abs()
+                .max()
+                .into_scalar();
+            assert!(gap < 1e-4, "item {i} differs by {gap}");
+        }
+    }
 }

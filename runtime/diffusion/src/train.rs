@@ -4,7 +4,7 @@
 use std::time::{Duration, Instant};
 
 use burn::grad_clipping::GradientClippingConfig;
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, GradientsAccumulator, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
@@ -16,6 +16,7 @@ use crate::DiffusionError;
 use crate::config::{Config, Prediction};
 use crate::data::TrainingSet;
 use crate::model::{Conditioning, OBJECT_FEATURES, TemporalUnet, timestep_embedding};
+use crate::parallel;
 use crate::schedule::NoiseSchedule;
 
 /// One epoch's summary, as written to `loss.csv`.
@@ -76,8 +77,9 @@ pub struct TrainOutcome {
     pub parameters: usize,
 }
 
-/// A batch of model inputs on the host.
-struct HostBatch {
+/// One batch of training inputs on the host: trajectories noised at random steps, their
+/// targets and conditioning, drawn as [`train`] draws them.
+pub struct TrainBatch {
     x_noisy: Vec<f32>,
     /// What the denoiser should output: ε or v, per [`Prediction`].
     target: Vec<f32>,
@@ -86,6 +88,41 @@ struct HostBatch {
     objects: Vec<f32>,
     absent: Vec<bool>,
     len: usize,
+}
+
+impl TrainBatch {
+    /// The items `indices` of `set`, each noised at a random step of `schedule` and paired
+    /// with one of its skill's phrasings, drawn from `rng`.
+    pub fn draw(
+        set: &TrainingSet,
+        indices: &[usize],
+        schedule: &NoiseSchedule,
+        config: &Config,
+        rng: &mut ChaCha8Rng,
+    ) -> TrainBatch {
+        host_batch(set, indices, schedule, config, rng)
+    }
+
+    /// The first `at` items and the rest.
+    fn split(&self, at: usize) -> (TrainBatch, TrainBatch) {
+        let per_item = |v: &[f32]| v.len() / self.len.max(1);
+        let (traj, lang, objs) = (
+            per_item(&self.x_noisy),
+            per_item(&self.language),
+            per_item(&self.objects),
+        );
+        let slots = self.absent.len() / self.len.max(1);
+        let part = |range: std::ops::Range<usize>| TrainBatch {
+            x_noisy: self.x_noisy[range.start * traj..range.end * traj].to_vec(),
+            target: self.target[range.start * traj..range.end * traj].to_vec(),
+            steps: self.steps[range.clone()].to_vec(),
+            language: self.language[range.start * lang..range.end * lang].to_vec(),
+            objects: self.objects[range.start * objs..range.end * objs].to_vec(),
+            absent: self.absent[range.start * slots..range.end * slots].to_vec(),
+            len: range.len(),
+        };
+        (part(0..at), part(at..self.len))
+    }
 }
 
 pub fn train(
@@ -108,7 +145,7 @@ pub fn train(
     let (val_idx, train_idx) = order.split_at(n_val);
     let mut train_idx = train_idx.to_vec();
     // Validation uses fixed noise and steps so its loss is comparable across epochs.
-    let val_batches: Vec<HostBatch> = {
+    let val_batches: Vec<TrainBatch> = {
         let mut rng = ChaCha8Rng::seed_from_u64(train_cfg.seed ^ 0x7a11_da7e);
         val_idx
             .chunks(train_cfg.batch_size)
@@ -162,8 +199,7 @@ pub fn train(
         let mut lr = train_cfg.learning_rate;
         for (batch_no, chunk) in train_idx.chunks(train_cfg.batch_size).enumerate() {
             let host = host_batch(set, chunk, &schedule, config, &mut rng);
-            let loss = batch_loss(&model, &host, config, &weight, &device);
-            let value = scalar(&loss);
+            let (value, grads) = loss_and_gradients(&model, &host, config, &device);
             if !value.is_finite() {
                 return Err(DiffusionError::NonFiniteLoss {
                     epoch,
@@ -173,7 +209,6 @@ pub fn train(
             }
             let progress = progress(step, planned_total, started.elapsed(), options.time_budget);
             lr = train_cfg.lr_at(step, progress);
-            let grads = GradientsParams::from_grads(loss.backward(), &model);
             model = optimizer.step(lr, model, grads);
             step += 1;
             loss_sum += f64::from(value);
@@ -287,10 +322,10 @@ fn host_batch(
     schedule: &NoiseSchedule,
     config: &Config,
     rng: &mut ChaCha8Rng,
-) -> HostBatch {
+) -> TrainBatch {
     let (h, d, k) = (set.horizon, set.dim, set.max_objects);
     let len = indices.len();
-    let mut batch = HostBatch {
+    let mut batch = TrainBatch {
         x_noisy: Vec::with_capacity(len * h * d),
         target: Vec::with_capacity(len * h * d),
         steps: Vec::with_capacity(len),
@@ -333,12 +368,70 @@ fn host_batch(
     batch
 }
 
+/// The batch's loss and its gradients. On the CPU the batch's halves run at the same time
+/// (see [`parallel`]), each through its own copy of the parameters: burn keeps graphs that
+/// share leaves as one graph behind one lock, which would run the two backward passes in
+/// turn. Each half's loss is normalised by the whole batch, so the two sum to its loss.
+pub fn loss_and_gradients(
+    model: &TemporalUnet,
+    host: &TrainBatch,
+    config: &Config,
+    device: &Device,
+) -> (f32, GradientsParams) {
+    let count = loss_count(host.len, config);
+    let Some(at) = parallel::split_point(host.len, device) else {
+        return one_graph(model, host, config, device, count);
+    };
+    let (first, second) = host.split(at);
+    let twin = model.clone().fork(device);
+    let ((value_a, grads_a), (value_b, grads_b)) = parallel::join(
+        || one_graph(model, &first, config, device, count),
+        || one_graph(&twin, &second, config, device, count),
+    );
+    let mut sum = GradientsAccumulator::<TemporalUnet>::new();
+    sum.accumulate(model, grads_a);
+    sum.accumulate(model, grads_b);
+    (value_a + value_b, sum.grads())
+}
+
+/// The loss of `host` over `count` terms and its gradients, in one autodiff graph.
+fn one_graph(
+    model: &TemporalUnet,
+    host: &TrainBatch,
+    config: &Config,
+    device: &Device,
+    count: f32,
+) -> (f32, GradientsParams) {
+    let weight = loss_weight(config.model.horizon, config.model.state_dim);
+    let loss = weighted_loss(model, host, config, &weight, device, count);
+    let value = scalar(&loss);
+    (value, GradientsParams::from_grads(loss.backward(), model))
+}
+
+/// How many loss terms a batch of `len` has: the first waypoint is never noised.
+fn loss_count(len: usize, config: &Config) -> f32 {
+    (len * (config.model.horizon - 1) * config.model.state_dim) as f32
+}
+
 fn batch_loss(
     model: &TemporalUnet,
-    host: &HostBatch,
+    host: &TrainBatch,
     config: &Config,
     weight: &[f32],
     device: &Device,
+) -> Tensor<1> {
+    let count = loss_count(host.len, config);
+    weighted_loss(model, host, config, weight, device, count)
+}
+
+/// The weighted squared error summed over `host` and divided by `count`.
+fn weighted_loss(
+    model: &TemporalUnet,
+    host: &TrainBatch,
+    config: &Config,
+    weight: &[f32],
+    device: &Device,
+    count: f32,
 ) -> Tensor<1> {
     let m = &config.model;
     let (b, h, d, k) = (host.len, m.horizon, m.state_dim, m.max_objects);
@@ -361,7 +454,6 @@ fn batch_loss(
     let t = timestep_embedding(&host.steps, m.base_channels, device);
     let predicted = model.forward(x, t, &cond);
     let w = Tensor::<3>::from_data(TensorData::new(weight.to_vec(), [1, h, d]), device);
-    let count = (b * (h - 1) * d) as f32;
     let diff = predicted - target;
     (diff.clone() * diff * w).sum().div_scalar(count)
 }
@@ -385,7 +477,7 @@ fn record_epoch(
     loss_count: usize,
     lr: f64,
     model: &TemporalUnet,
-    val_batches: &[HostBatch],
+    val_batches: &[TrainBatch],
     config: &Config,
     weight: &[f32],
     started: Instant,
@@ -405,7 +497,7 @@ fn record_epoch(
 
 fn validation_loss(
     model: &TemporalUnet,
-    batches: &[HostBatch],
+    batches: &[TrainBatch],
     config: &Config,
     weight: &[f32],
 ) -> Option<f64> {
@@ -443,5 +535,100 @@ fn consider_best(
         true
     } else {
         false
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #![allow(clippy::unwrap_used)]
+
+    use super::*;
+    use crate::data::{SkillConditioning, SkillMeta};
+    use crate::normalize::Normalizer;
+
+    fn random_set(config: &Config, n: usize) -> TrainingSet {
+        let m = &config.model;
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut uniform =
+            |len: usize| -> Vec<f32> { (0..len).map(|_| rng.random_range(-1.0..1.0)).collect() };
+        TrainingSet {
+            horizon: m.horizon,
+            dim: m.state_dim,
+            max_objects: m.max_objects,
+            n,
+            trajectories: uniform(n * m.horizon * m.state_dim),
+            objects: uniform(n * m.max_objects * OBJECT_FEATURES),
+            object_absent: (0..n * m.max_objects).map(|i| i % 3 == 2).collect(),
+            skill_index: vec![0; n],
+            skills: vec![SkillMeta {
+                id: "reach".into(),
+                folder_hash: String::new(),
+                objects: vec!["cube".into()],
+                gripper_pattern: vec![-1, 1],
+                max_step_m: 0.05,
+                start_orientation: None,
+            }],
+            conditioning: vec![SkillConditioning {
+                id: "reach".into(),
+                description: uniform(m.language_dim),
+                utterances: vec![uniform(m.language_dim)],
+            }],
+            normalizer: Normalizer {
+                waypoint_low: vec![-1.0; m.state_dim],
+                waypoint_high: vec![1.0; m.state_dim],
+                object_low: [-1.0; 3],
+                object_high: [1.0; 3],
+            },
+            skill_set_hash: String::new(),
+        }
+    }
+
+    #[test]
+    fn gradients_of_parallel_halves_are_the_whole_batchs() {
+        let config = Config::tiny();
+        let device = Device::flex().autodiff();
+        device.seed(11);
+        let model = TemporalUnet::new(&config.model, &device);
+        let set = random_set(&config, 7);
+        let schedule = NoiseSchedule::new(&config.diffusion);
+        let indices: Vec<usize> = (0..7).collect();
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let batch = TrainBatch::draw(&set, &indices, &schedule, &config, &mut rng);
+        assert_eq!(parallel::split_point(batch.len, &device), Some(4));
+
+        let (value_split, mut split) = loss_and_gradients(&model, &batch, &config, &device);
+        let count = loss_count(batch.len, &config);
+        let (value_whole, mut whole) = one_graph(&model, &batch, &config, &device, count);
+        assert!((value_split - value_whole).abs() <= 1e-5 * value_whole.abs());
+
+        struct Compare<'a> {
+            split: &'a mut GradientsParams,
+            whole: &'a mut GradientsParams,
+            compared: usize,
+        }
+        impl burn::module::ModuleVisitor for Compare<'_> {
+            fn visit_float<const D: usize>(&mut self, param: &burn::module::Param<Tensor<D>>) {
+                let a = self.split.remove::<D>(param.id).unwrap();
+                let b = self.whole.remove::<D>(param.id).unwrap();
+                let scale = scalar(&b.clone().abs().max().reshape([1])).max(1e-6);
+                let gap = scalar(&(a - b).abs().max().reshape([1]));
+                assert!(
+                    gap <= 1e-4 * scale,
+                    "gradient differs by {gap} (scale {scale})"
+                );
+                self.compared += 1;
+            }
+        }
+        let mut compare = Compare {
+            split: &mut split,
+            whole: &mut whole,
+            compared: 0,
+        };
+        model.visit(&mut compare);
+        assert!(
+            compare.compared > 50,
+            "only {} parameters",
+            compare.compared
+        );
     }
 }

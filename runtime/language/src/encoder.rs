@@ -89,7 +89,9 @@ impl Encoder {
         Ok(encoding.get_ids().to_vec())
     }
 
-    /// Embeds a batch of texts in one forward pass.
+    /// Embeds a batch of texts. On the CPU a batch of more than a short request's tokens is
+    /// cut in two halves that run at the same time ([`drom_core::parallel`]), each padded
+    /// to its own longest text.
     pub fn encode(&self, texts: &[&str]) -> Result<Vec<Embedding>, LanguageError> {
         if texts.is_empty() {
             return Ok(Vec::new());
@@ -98,13 +100,29 @@ impl Encoder {
             .tokenizer
             .encode_batch(texts.to_vec(), true)
             .map_err(|e| LanguageError::Tokenizer(e.to_string()))?;
+        let tokens = padded_tokens(&encodings);
+        if tokens <= WEIGHT_FIRST_MAX_TOKENS {
+            return match &self.short_inputs {
+                Some(pool) => pool.install(|| self.embed(&encodings)),
+                None => self.embed(&encodings),
+            };
+        }
+        let on_cpu = self.device.clone().without_autodiff() == Device::flex();
+        if encodings.len() < 2 || !on_cpu || !drom_core::parallel::halves_run_together() {
+            return self.embed(&encodings);
+        }
+        let (first, second) = encodings.split_at(encodings.len().div_ceil(2));
+        let (a, b) = drom_core::parallel::join_halves(|| self.embed(first), || self.embed(second));
+        let mut embeddings = a?;
+        embeddings.extend(b?);
+        Ok(embeddings)
+    }
+
+    /// One forward pass over `encodings`, cut to their longest text (the tokenizer pads a
+    /// whole batch, on the right).
+    fn embed(&self, encodings: &[tokenizers::Encoding]) -> Result<Vec<Embedding>, LanguageError> {
         let batch = encodings.len();
-        let length = encodings
-            .iter()
-            .map(|e| e.get_ids().len())
-            .max()
-            .unwrap_or(0)
-            .max(1);
+        let length = padded_tokens(encodings) / batch.max(1);
         let mut ids = vec![0i64; batch * length];
         let mut mask = vec![0f32; batch * length];
         for (row, encoding) in encodings.iter().enumerate() {
@@ -112,6 +130,7 @@ impl Encoder {
                 .get_ids()
                 .iter()
                 .zip(encoding.get_attention_mask())
+                .take(length)
                 .enumerate()
             {
                 ids[row * length + col] = i64::from(id);
@@ -120,11 +139,7 @@ impl Encoder {
         }
         let ids = Tensor::<2, Int>::from_data(TensorData::new(ids, [batch, length]), &self.device);
         let mask = Tensor::<2>::from_data(TensorData::new(mask, [batch, length]), &self.device);
-        let forward = || self.model.forward(ids, mask).into_data();
-        let out = match &self.short_inputs {
-            Some(pool) if batch * length <= WEIGHT_FIRST_MAX_TOKENS => pool.install(forward),
-            _ => forward(),
-        };
+        let out = self.model.forward(ids, mask).into_data();
         let values: Vec<f32> = out
             .as_slice::<f32>()
             .map_err(|e| LanguageError::Tokenizer(format!("reading embeddings: {e:?}")))?
@@ -147,6 +162,17 @@ impl Encoder {
         }
         Ok(out)
     }
+}
+
+/// Tokens in a batch padded to its longest text (at least one per text).
+fn padded_tokens(encodings: &[tokenizers::Encoding]) -> usize {
+    let longest = encodings
+        .iter()
+        .map(|e| e.get_attention_mask().iter().filter(|&&m| m != 0).count())
+        .max()
+        .unwrap_or(0)
+        .max(1);
+    longest * encodings.len()
 }
 
 /// Checks a model file's sha256. A stamp beside it (`.<name>.verified`, holding size,

@@ -35,6 +35,7 @@ fn matches_sentence_transformers_on_the_reference_sentences() {
         .iter()
         .map(|i| i["sentence"].as_str().unwrap())
         .collect();
+    // Six sentences, 126 padded tokens: on the CPU the batch runs as two halves at once.
     let batch = ENCODER.encode(&sentences).unwrap();
     for (item, got) in items.iter().zip(&batch) {
         let sentence = item["sentence"].as_str().unwrap();
