@@ -100,7 +100,49 @@ impl TrainBatch {
         config: &Config,
         rng: &mut ChaCha8Rng,
     ) -> TrainBatch {
-        host_batch(set, indices, schedule, config, rng)
+        let (h, d, k) = (set.horizon, set.dim, set.max_objects);
+        let len = indices.len();
+        let mut batch = TrainBatch {
+            x_noisy: Vec::with_capacity(len * h * d),
+            target: Vec::with_capacity(len * h * d),
+            steps: Vec::with_capacity(len),
+            language: Vec::with_capacity(len * set.language_dim()),
+            objects: Vec::with_capacity(len * k * OBJECT_FEATURES),
+            absent: Vec::with_capacity(len * k),
+            len,
+        };
+        for &i in indices {
+            let t = rng.random_range(0..schedule.steps());
+            let ab = schedule.alphas_cumprod[t];
+            let (a, b) = (ab.sqrt() as f32, (1.0 - ab).sqrt() as f32);
+            let x0 = &set.trajectories[i * h * d..(i + 1) * h * d];
+            for (j, &x) in x0.iter().enumerate() {
+                let eps: f32 = rng.sample(StandardNormal);
+                batch.target.push(match config.diffusion.prediction {
+                    Prediction::Epsilon => eps,
+                    Prediction::V => a * eps - b * x,
+                });
+                // Inpainting: the first waypoint is the known start, never noised.
+                batch.x_noisy.push(if j < d { x } else { a * x + b * eps });
+            }
+            batch.steps.push(t);
+            let cond = &set.conditioning[set.skill_index[i] as usize];
+            let use_description =
+                cond.utterances.is_empty() || rng.random_bool(config.train.description_probability);
+            let language = if use_description {
+                &cond.description
+            } else {
+                &cond.utterances[rng.random_range(0..cond.utterances.len())]
+            };
+            batch.language.extend_from_slice(language);
+            batch.objects.extend_from_slice(
+                &set.objects[i * k * OBJECT_FEATURES..(i + 1) * k * OBJECT_FEATURES],
+            );
+            batch
+                .absent
+                .extend_from_slice(&set.object_absent[i * k..(i + 1) * k]);
+        }
+        batch
     }
 
     /// The first `at` items and the rest.
@@ -149,7 +191,7 @@ pub fn train(
         let mut rng = ChaCha8Rng::seed_from_u64(train_cfg.seed ^ 0x7a11_da7e);
         val_idx
             .chunks(train_cfg.batch_size)
-            .map(|chunk| host_batch(set, chunk, &schedule, config, &mut rng))
+            .map(|chunk| TrainBatch::draw(set, chunk, &schedule, config, &mut rng))
             .collect()
     };
 
@@ -198,7 +240,7 @@ pub fn train(
         let mut loss_count = 0usize;
         let mut lr = train_cfg.learning_rate;
         for (batch_no, chunk) in train_idx.chunks(train_cfg.batch_size).enumerate() {
-            let host = host_batch(set, chunk, &schedule, config, &mut rng);
+            let host = TrainBatch::draw(set, chunk, &schedule, config, &mut rng);
             let (value, grads) = loss_and_gradients(&model, &host, config, &device);
             if !value.is_finite() {
                 return Err(DiffusionError::NonFiniteLoss {
@@ -314,58 +356,6 @@ fn loss_weight(horizon: usize, dim: usize) -> Vec<f32> {
     let mut w = vec![1.0; horizon * dim];
     w[..dim].fill(0.0);
     w
-}
-
-fn host_batch(
-    set: &TrainingSet,
-    indices: &[usize],
-    schedule: &NoiseSchedule,
-    config: &Config,
-    rng: &mut ChaCha8Rng,
-) -> TrainBatch {
-    let (h, d, k) = (set.horizon, set.dim, set.max_objects);
-    let len = indices.len();
-    let mut batch = TrainBatch {
-        x_noisy: Vec::with_capacity(len * h * d),
-        target: Vec::with_capacity(len * h * d),
-        steps: Vec::with_capacity(len),
-        language: Vec::with_capacity(len * set.language_dim()),
-        objects: Vec::with_capacity(len * k * OBJECT_FEATURES),
-        absent: Vec::with_capacity(len * k),
-        len,
-    };
-    for &i in indices {
-        let t = rng.random_range(0..schedule.steps());
-        let ab = schedule.alphas_cumprod[t];
-        let (a, b) = (ab.sqrt() as f32, (1.0 - ab).sqrt() as f32);
-        let x0 = &set.trajectories[i * h * d..(i + 1) * h * d];
-        for (j, &x) in x0.iter().enumerate() {
-            let eps: f32 = rng.sample(StandardNormal);
-            batch.target.push(match config.diffusion.prediction {
-                Prediction::Epsilon => eps,
-                Prediction::V => a * eps - b * x,
-            });
-            // Inpainting: the first waypoint is the known start, never noised.
-            batch.x_noisy.push(if j < d { x } else { a * x + b * eps });
-        }
-        batch.steps.push(t);
-        let cond = &set.conditioning[set.skill_index[i] as usize];
-        let use_description =
-            cond.utterances.is_empty() || rng.random_bool(config.train.description_probability);
-        let language = if use_description {
-            &cond.description
-        } else {
-            &cond.utterances[rng.random_range(0..cond.utterances.len())]
-        };
-        batch.language.extend_from_slice(language);
-        batch.objects.extend_from_slice(
-            &set.objects[i * k * OBJECT_FEATURES..(i + 1) * k * OBJECT_FEATURES],
-        );
-        batch
-            .absent
-            .extend_from_slice(&set.object_absent[i * k..(i + 1) * k]);
-    }
-    batch
 }
 
 /// The batch's loss and its gradients. On the CPU the batch's halves run at the same time
