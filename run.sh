@@ -162,13 +162,14 @@ demo() {
         echo "\$ drom classify \"$request\""
         "$drom" classify "$request" --top 3
     done
-    # The diffusion model: trained once, then reused. 45 minutes on 2 CPU cores is the
-    # shortest budget measured to give feasible trajectories (10 minutes gives none);
+    # The diffusion model: trained once, then reused. 35 minutes on 2 CPU cores (about
+    # 9700 steps) gave a model as good in the simulator as the cached long-trained one
+    # (`drom eval sim --rollouts 30`: 77-100% per skill; 10 minutes gives none feasible);
     # DROM_DEMO_TRAIN sets it.
     local model="$DROM_HOME/models/diffusion/default"
     if [ ! -f "$model/manifest.json" ]; then
-        say "training the diffusion model (${DROM_DEMO_TRAIN:-45m} budget; cached in $model)"
-        "$drom" train --time-budget "${DROM_DEMO_TRAIN:-45m}"
+        say "training the diffusion model (${DROM_DEMO_TRAIN:-35m} budget; cached in $model)"
+        "$drom" train --time-budget "${DROM_DEMO_TRAIN:-35m}"
     else
         say "using the trained diffusion model in $model"
     fi
