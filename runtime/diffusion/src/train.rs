@@ -231,7 +231,6 @@ pub fn train(
     let mut best: Option<(f64, TemporalUnet)> = None;
     let mut since_best = 0usize;
     let mut stop = StopReason::Epochs;
-    let weight = loss_weight(config.model.horizon, config.model.state_dim);
     for epoch in first_epoch..train_cfg.epochs {
         let mut rng =
             ChaCha8Rng::seed_from_u64(train_cfg.seed.wrapping_add(epoch as u64 * 0x9e37_79b9));
@@ -272,7 +271,6 @@ pub fn train(
             &model,
             &val_batches,
             config,
-            &weight,
             started,
         );
         let improved = consider_best(&mut best, &history, &model);
@@ -392,8 +390,7 @@ fn one_graph(
     device: &Device,
     count: f32,
 ) -> (f32, GradientsParams) {
-    let weight = loss_weight(config.model.horizon, config.model.state_dim);
-    let loss = weighted_loss(model, host, config, &weight, device, count);
+    let loss = weighted_loss(model, host, config, device, count);
     let value = scalar(&loss);
     (value, GradientsParams::from_grads(loss.backward(), model))
 }
@@ -407,11 +404,10 @@ fn batch_loss(
     model: &TemporalUnet,
     host: &TrainBatch,
     config: &Config,
-    weight: &[f32],
     device: &Device,
 ) -> Tensor<1> {
     let count = loss_count(host.len, config);
-    weighted_loss(model, host, config, weight, device, count)
+    weighted_loss(model, host, config, device, count)
 }
 
 /// The weighted squared error summed over `host` and divided by `count`.
@@ -419,7 +415,6 @@ fn weighted_loss(
     model: &TemporalUnet,
     host: &TrainBatch,
     config: &Config,
-    weight: &[f32],
     device: &Device,
     count: f32,
 ) -> Tensor<1> {
@@ -443,7 +438,8 @@ fn weighted_loss(
     };
     let t = timestep_embedding(&host.steps, m.base_channels, device);
     let predicted = model.forward(x, t, &cond);
-    let w = Tensor::<3>::from_data(TensorData::new(weight.to_vec(), [1, h, d]), device);
+    let weight = loss_weight(h, d);
+    let w = Tensor::<3>::from_data(TensorData::new(weight, [1, h, d]), device);
     let diff = predicted - target;
     (diff.clone() * diff * w).sum().div_scalar(count)
 }
@@ -469,10 +465,9 @@ fn record_epoch(
     model: &TemporalUnet,
     val_batches: &[TrainBatch],
     config: &Config,
-    weight: &[f32],
     started: Instant,
 ) {
-    let val_loss = validation_loss(model, val_batches, config, weight);
+    let val_loss = validation_loss(model, val_batches, config);
     let record = EpochRecord {
         epoch,
         step,
@@ -485,12 +480,7 @@ fn record_epoch(
     history.push(record);
 }
 
-fn validation_loss(
-    model: &TemporalUnet,
-    batches: &[TrainBatch],
-    config: &Config,
-    weight: &[f32],
-) -> Option<f64> {
+fn validation_loss(model: &TemporalUnet, batches: &[TrainBatch], config: &Config) -> Option<f64> {
     if batches.is_empty() {
         return None;
     }
@@ -499,8 +489,7 @@ fn validation_loss(
     let mut total = 0f64;
     let mut count = 0usize;
     for batch in batches {
-        total += f64::from(scalar(&batch_loss(&model, batch, config, weight, &device)))
-            * batch.len as f64;
+        total += f64::from(scalar(&batch_loss(&model, batch, config, &device))) * batch.len as f64;
         count += batch.len;
     }
     Some(total / count as f64)

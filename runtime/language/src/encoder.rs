@@ -41,6 +41,8 @@ pub struct Encoder {
     /// the weights, and waking a second thread for each of its ~150 operations costs
     /// more than it gives (batch 1 in one bench run: 6.3 ms on one thread, 8.0 on two).
     short_inputs: Option<rayon::ThreadPool>,
+    /// Whether longer batches run as two halves at once: on the CPU, where they can.
+    halves: bool,
 }
 
 impl Encoder {
@@ -77,6 +79,8 @@ impl Encoder {
             model,
             device: device.clone(),
             short_inputs,
+            halves: device.clone().without_autodiff() == Device::flex()
+                && drom_core::parallel::halves_run_together(),
         })
     }
 
@@ -100,15 +104,13 @@ impl Encoder {
             .tokenizer
             .encode_batch(texts.to_vec(), true)
             .map_err(|e| LanguageError::Tokenizer(e.to_string()))?;
-        let tokens = padded_tokens(&encodings);
-        if tokens <= WEIGHT_FIRST_MAX_TOKENS {
+        if longest_text(&encodings) * encodings.len() <= WEIGHT_FIRST_MAX_TOKENS {
             return match &self.short_inputs {
                 Some(pool) => pool.install(|| self.embed(&encodings)),
                 None => self.embed(&encodings),
             };
         }
-        let on_cpu = self.device.clone().without_autodiff() == Device::flex();
-        if encodings.len() < 2 || !on_cpu || !drom_core::parallel::halves_run_together() {
+        if encodings.len() < 2 || !self.halves {
             return self.embed(&encodings);
         }
         let (first, second) = encodings.split_at(encodings.len().div_ceil(2));
@@ -122,7 +124,7 @@ impl Encoder {
     /// whole batch, on the right).
     fn embed(&self, encodings: &[tokenizers::Encoding]) -> Result<Vec<Embedding>, LanguageError> {
         let batch = encodings.len();
-        let length = padded_tokens(encodings) / batch.max(1);
+        let length = longest_text(encodings);
         let mut ids = vec![0i64; batch * length];
         let mut mask = vec![0f32; batch * length];
         for (row, encoding) in encodings.iter().enumerate() {
@@ -164,15 +166,14 @@ impl Encoder {
     }
 }
 
-/// Tokens in a batch padded to its longest text (at least one per text).
-fn padded_tokens(encodings: &[tokenizers::Encoding]) -> usize {
-    let longest = encodings
+/// Tokens in the longest text, padding aside (at least one).
+fn longest_text(encodings: &[tokenizers::Encoding]) -> usize {
+    encodings
         .iter()
         .map(|e| e.get_attention_mask().iter().filter(|&&m| m != 0).count())
         .max()
         .unwrap_or(0)
-        .max(1);
-    longest * encodings.len()
+        .max(1)
 }
 
 /// Checks a model file's sha256. A stamp beside it (`.<name>.verified`, holding size,
