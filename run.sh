@@ -199,7 +199,7 @@ tests() {
     local log
     log="$(mktemp)"
     local status=0
-    cargo test --workspace --locked 2>&1 | tee "$log" || status=$?
+    cargo test --workspace --locked --no-fail-fast 2>&1 | tee "$log" || status=$?
     # One closing line over every test binary: "N passed, N failed".
     awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i } }
          END { printf "tests: %d passed, %d failed\n", p, f }' "$log"

@@ -3,6 +3,7 @@
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
+use std::sync::OnceLock;
 
 pub fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
@@ -22,8 +23,9 @@ pub fn copy_dir(from: &Path, to: &Path) {
 }
 
 /// Points a command with its own `DROM_HOME` at the models the README's set-up installs
-/// (unless the environment already names them).
+/// (unless the environment already names them), with the MuJoCo plugin built.
 pub fn use_installed_models(command: &mut Command) {
+    build_simulator_plugin();
     let user_home = PathBuf::from(std::env::var_os("HOME").unwrap_or_default());
     if std::env::var_os("DROM_MINILM_DIR").is_none() {
         command.env(
@@ -37,4 +39,18 @@ pub fn use_installed_models(command: &mut Command) {
             user_home.join(".cache/drom/models/llm/gemma-3-270m-q4_k_m.gguf"),
         );
     }
+}
+
+/// Builds the MuJoCo plugin once per test binary, into the folder of the `drom` under test,
+/// where it looks for plugins. `cargo test` builds libraries as test harnesses, not as
+/// cdylibs, so on a fresh machine nothing else puts it there.
+pub fn build_simulator_plugin() {
+    static BUILT: OnceLock<()> = OnceLock::new();
+    BUILT.get_or_init(|| {
+        let status = Command::new(env!("CARGO"))
+            .args(["build", "--quiet", "-p", "drom-plugin-mujoco"])
+            .status()
+            .unwrap();
+        assert!(status.success(), "building the MuJoCo plugin failed");
+    });
 }
