@@ -7,7 +7,7 @@ use sha2::{Digest, Sha256};
 use tokenizers::{PaddingParams, PaddingStrategy, Tokenizer, TruncationParams};
 
 use crate::LanguageError;
-use crate::model::{MiniLm, MiniLmConfig, WEIGHT_FIRST_MAX_TOKENS};
+use crate::model::{MiniLm, MiniLmConfig, Products, WEIGHT_FIRST_MAX_TOKENS};
 use crate::weights::load_minilm;
 
 /// Embedding width.
@@ -37,11 +37,14 @@ pub struct Encoder {
     tokenizer: Tokenizer,
     model: MiniLm,
     device: Device,
-    /// Short inputs run on one thread: a pass over a dozen tokens is bound by reading
-    /// the weights, and waking a second thread for each of its ~150 operations costs
-    /// more than it gives (batch 1 in one bench run: 6.3 ms on one thread, 8.0 on two).
+    /// Short inputs run on one thread where they cannot run in halves: a pass over a dozen
+    /// tokens is bound by reading the weights, and waking a second thread for each of its
+    /// ~150 operations costs more than it gives (batch 1 in one bench run: 6.3 ms on one
+    /// thread, 8.0 on two).
     short_inputs: Option<rayon::ThreadPool>,
-    /// Whether longer batches run as two halves at once: on the CPU, where they can.
+    /// Whether work is cut in two halves that run at once: on the CPU, where they can.
+    /// A short input's matrix products each stream half the weights on each core; a
+    /// longer batch runs as two half batches.
     halves: bool,
 }
 
@@ -104,17 +107,32 @@ impl Encoder {
             .tokenizer
             .encode_batch(texts.to_vec(), true)
             .map_err(|e| LanguageError::Tokenizer(e.to_string()))?;
-        if longest_text(&encodings) * encodings.len() <= WEIGHT_FIRST_MAX_TOKENS {
+        if tokens(&encodings) <= WEIGHT_FIRST_MAX_TOKENS {
+            if self.halves {
+                return drom_core::parallel::in_first_half(|| {
+                    self.embed(&encodings, Products::WeightFirstInHalves)
+                });
+            }
             return match &self.short_inputs {
-                Some(pool) => pool.install(|| self.embed(&encodings)),
-                None => self.embed(&encodings),
+                Some(pool) => pool.install(|| self.embed(&encodings, Products::WeightFirst)),
+                None => self.embed(&encodings, Products::WeightFirst),
             };
         }
         if encodings.len() < 2 || !self.halves {
-            return self.embed(&encodings);
+            return self.embed(&encodings, Products::InputFirst);
         }
         let (first, second) = encodings.split_at(encodings.len().div_ceil(2));
-        let (a, b) = drom_core::parallel::join_halves(|| self.embed(first), || self.embed(second));
+        let products = |half: &[tokenizers::Encoding]| {
+            if tokens(half) <= WEIGHT_FIRST_MAX_TOKENS {
+                Products::WeightFirst
+            } else {
+                Products::InputFirst
+            }
+        };
+        let (a, b) = drom_core::parallel::join_halves(
+            || self.embed(first, products(first)),
+            || self.embed(second, products(second)),
+        );
         let mut embeddings = a?;
         embeddings.extend(b?);
         Ok(embeddings)
@@ -122,7 +140,11 @@ impl Encoder {
 
     /// One forward pass over `encodings`, cut to their longest text (the tokenizer pads a
     /// whole batch, on the right).
-    fn embed(&self, encodings: &[tokenizers::Encoding]) -> Result<Vec<Embedding>, LanguageError> {
+    fn embed(
+        &self,
+        encodings: &[tokenizers::Encoding],
+        products: Products,
+    ) -> Result<Vec<Embedding>, LanguageError> {
         let batch = encodings.len();
         let length = longest_text(encodings);
         let mut ids = vec![0i64; batch * length];
@@ -141,7 +163,7 @@ impl Encoder {
         }
         let ids = Tensor::<2, Int>::from_data(TensorData::new(ids, [batch, length]), &self.device);
         let mask = Tensor::<2>::from_data(TensorData::new(mask, [batch, length]), &self.device);
-        let out = self.model.forward(ids, mask).into_data();
+        let out = self.model.forward(ids, mask, products).into_data();
         let values: Vec<f32> = out
             .as_slice::<f32>()
             .map_err(|e| LanguageError::Tokenizer(format!("reading embeddings: {e:?}")))?
@@ -164,6 +186,11 @@ impl Encoder {
         }
         Ok(out)
     }
+}
+
+/// Tokens of a pass over `encodings`, each cut to the longest text.
+fn tokens(encodings: &[tokenizers::Encoding]) -> usize {
+    longest_text(encodings) * encodings.len()
 }
 
 /// Tokens in the longest text, padding aside (at least one).

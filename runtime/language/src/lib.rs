@@ -35,5 +35,5 @@ pub use encoder::{
     EMBEDDING_DIM, Embedding, Encoder, MAX_TOKENS, MODEL_PACKAGE, cosine, default_model_dir,
 };
 pub use error::LanguageError;
-pub use model::{MiniLm, MiniLmConfig};
+pub use model::{MiniLm, MiniLmConfig, Products};
 pub use skills::{embed_utterances, router_for};

@@ -55,21 +55,35 @@ impl Weights<'_> {
         ))
     }
 
-    /// PyTorch stores `[out, in]`; `Dense` keeps that and its transpose.
-    fn linear(&self, prefix: &str, d_in: usize, d_out: usize) -> Result<Dense, LanguageError> {
+    /// PyTorch stores `[out, in]`; `Dense` keeps that, in two row halves, and its
+    /// transpose. Several layers of one input are stacked into one (their outputs side by
+    /// side, in the order given): one product instead of several.
+    fn linear(&self, prefixes: &[&str], d_in: usize, d_out: usize) -> Result<Dense, LanguageError> {
+        let mut out_in = Vec::with_capacity(prefixes.len() * d_out * d_in);
+        let mut bias = Vec::with_capacity(prefixes.len() * d_out);
+        for prefix in prefixes {
+            out_in.extend(self.raw(&format!("{prefix}.weight"), &[d_out, d_in])?);
+            bias.extend(self.raw(&format!("{prefix}.bias"), &[d_out])?);
+        }
+        let d_out = bias.len();
         // Both layouts on the bytes: a transposed view would be a strided matmul operand on
         // every forward pass.
-        let out_in = self.raw(&format!("{prefix}.weight"), &[d_out, d_in])?;
         let mut in_out = vec![0f32; d_in * d_out];
         for o in 0..d_out {
             for i in 0..d_in {
                 in_out[i * d_out + o] = out_in[o * d_in + i];
             }
         }
+        let top_rows = d_out / 2;
+        let bottom = out_in.split_off(top_rows * d_in);
+        let tensor = |values: Vec<f32>, shape: [usize; 2]| {
+            Tensor::from_data(TensorData::new(values, shape), self.device)
+        };
         Ok(Dense {
-            in_out: Tensor::from_data(TensorData::new(in_out, [d_in, d_out]), self.device),
-            out_in: Tensor::from_data(TensorData::new(out_in, [d_out, d_in]), self.device),
-            bias: self.vector(&format!("{prefix}.bias"), d_out)?,
+            in_out: tensor(in_out, [d_in, d_out]),
+            out_in_top: tensor(out_in, [top_rows, d_in]),
+            out_in_bottom: tensor(bottom, [d_out - top_rows, d_in]),
+            bias: Tensor::from_data(TensorData::new(bias, [d_out]), self.device),
         })
     }
 
@@ -116,17 +130,23 @@ pub fn load_minilm(
     for i in 0..config.n_layers {
         let p = format!("encoder.layer.{i}");
         layers.push(Layer {
-            query: w.linear(&format!("{p}.attention.self.query"), h, h)?,
-            key: w.linear(&format!("{p}.attention.self.key"), h, h)?,
-            value: w.linear(&format!("{p}.attention.self.value"), h, h)?,
-            attention_output: w.linear(&format!("{p}.attention.output.dense"), h, h)?,
+            query_key_value: w.linear(
+                &[
+                    &format!("{p}.attention.self.query"),
+                    &format!("{p}.attention.self.key"),
+                    &format!("{p}.attention.self.value"),
+                ],
+                h,
+                h,
+            )?,
+            attention_output: w.linear(&[&format!("{p}.attention.output.dense")], h, h)?,
             attention_norm: w.layer_norm(&format!("{p}.attention.output.LayerNorm"), h, eps)?,
             intermediate: w.linear(
-                &format!("{p}.intermediate.dense"),
+                &[&format!("{p}.intermediate.dense")],
                 h,
                 config.intermediate_size,
             )?,
-            output: w.linear(&format!("{p}.output.dense"), config.intermediate_size, h)?,
+            output: w.linear(&[&format!("{p}.output.dense")], config.intermediate_size, h)?,
             output_norm: w.layer_norm(&format!("{p}.output.LayerNorm"), h, eps)?,
         });
     }
