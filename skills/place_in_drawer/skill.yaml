@@ -27,6 +27,14 @@ augmentation:
       x: [0.30, 0.38]
       y: [-0.1, 0.1]
       z: [0.14, 0.22]
+# Where the cube may be let go, in the drawer's frame (x towards the robot when open, y
+# across): the demos' spot first, then one 6.5 cm deeper, then beside them. The first spot
+# no other cube takes is used, so a second cube goes beside the first, not onto it. The
+# fingers open across the drawer: 8 cm across leaves them clear of a cube beside and of
+# the side walls (the interior is 28 cm wide).
+placement:
+  spots_m: [[0.07, 0.0], [0.005, 0.0], [0.07, 0.08], [0.07, -0.08], [0.005, 0.08], [0.005, -0.08]]
+  clearance_m: 0.06
 # Symbolic semantics for the planner: what must hold before, what holds after.
 requires: [holding(_), drawer_open]
 effects: [not holding(_), hand_empty]

@@ -183,6 +183,28 @@ pub struct SkillSpec {
     pub simulation: Option<SimulationSetup>,
     /// How the diffusion model samples this skill's trajectories.
     pub sampling: SamplingSettings,
+    /// Where a skill that lets go of what it holds may put it; absent for the others.
+    pub placement: Option<PlacementSettings>,
+}
+
+/// The `placement:` section of `skill.yaml`: the spots, in the anchor object's frame,
+/// where the skill may let go of what it holds, so that a second object goes beside the
+/// first instead of onto it. The demos let go at the first spot; a call at another spot
+/// is planned with the anchor moved by the difference (the trajectory moves with its
+/// anchor), and only where that stays within the anchor's augmentation range.
+///
+/// ```yaml
+/// placement:
+///   spots_m: [[0.07, 0.0], [0.005, 0.0]]   # (x, y) in the anchor's frame; the demos use the first
+///   clearance_m: 0.06                      # taken where another object's centre is nearer
+/// ```
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlacementSettings {
+    /// Release spots `(x, y)` in the anchor's frame, metres, in the order they are tried.
+    pub spots_m: Vec<[f64; 2]>,
+    /// A spot is taken when another object's centre is nearer to it than this, metres.
+    pub clearance_m: f64,
 }
 
 /// The `sampling:` section of `skill.yaml`.
@@ -422,6 +444,8 @@ struct SkillFile {
     simulation: Option<SimulationSetup>,
     #[serde(default)]
     sampling: SamplingSettings,
+    #[serde(default)]
+    placement: Option<PlacementSettings>,
 }
 
 #[derive(Deserialize)]
@@ -817,6 +841,40 @@ fn validate_spec(
             temperature.to_string(),
         ));
     }
+    if let Some(placement) = &file.placement {
+        let placement_at =
+            |field: &str| field_location(path, text, &[Step::Key("placement")], field);
+        if anchor == Frame::Base {
+            return Err(Error::invalid(
+                at("placement"),
+                "placement spots in an object's frame: an `anchor` object (or a first object)",
+                "spots with the anchor at `base`",
+            ));
+        }
+        if placement.spots_m.is_empty() {
+            return Err(Error::invalid(
+                placement_at("spots_m"),
+                "at least one spot",
+                "an empty list",
+            ));
+        }
+        if let Some(spot) = placement
+            .spots_m
+            .iter()
+            .find(|spot| !spot.iter().all(|v| v.is_finite()))
+        {
+            return Err(Error::invalid(
+                placement_at("spots_m"),
+                "finite (x, y) spots in metres",
+                format!("{spot:?}"),
+            ));
+        }
+        check_positive(
+            || placement_at("clearance_m"),
+            placement.clearance_m,
+            "a positive clearance in metres",
+        )?;
+    }
     let requires = parse_literals("requires", &file.requires)?;
     let effects = parse_literals("effects", &file.effects)?;
     let spec = SkillSpec {
@@ -833,6 +891,7 @@ fn validate_spec(
         effects,
         simulation: file.simulation,
         sampling: file.sampling,
+        placement: file.placement,
     };
     Ok(spec)
 }
@@ -1330,6 +1389,32 @@ augmentation:
             Some(15),
             Some("sampling.temperature"),
             "in [0, 2]",
+        );
+        check(
+            |d| {
+                replace(
+                    &d.join("skill.yaml"),
+                    "yaw_deg: [0, 90]\n",
+                    "yaw_deg: [0, 90]\nplacement:\n  spots_m: [[0.0, 0.0]]\n  clearance_m: -0.1\n",
+                )
+            },
+            "skill.yaml",
+            Some(16),
+            Some("placement.clearance_m"),
+            "a positive clearance",
+        );
+        check(
+            |d| {
+                replace(
+                    &d.join("skill.yaml"),
+                    "yaw_deg: [0, 90]\n",
+                    "yaw_deg: [0, 90]\nplacement:\n  spots_m: []\n  clearance_m: 0.05\n",
+                )
+            },
+            "skill.yaml",
+            Some(15),
+            Some("placement.spots_m"),
+            "at least one spot",
         );
         check(
             |d| replace(&d.join("skill.yaml"), "robot: bot", "robot: r2d2"),

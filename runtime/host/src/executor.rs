@@ -5,7 +5,7 @@
 
 use std::collections::BTreeMap;
 
-use drom_core::skill::{Skill, StartFrame};
+use drom_core::skill::{Frame, Skill, StartFrame};
 use drom_core::{ObjectId, ObjectPose, Pose, Scene, SceneObject, Waypoint};
 use drom_plugin_sdk::{Driver, Perception, RobotState};
 use drom_script::{Executor, Outcome, SkillCall, SuccessCheck, Verdict, slot_objects};
@@ -475,9 +475,33 @@ impl RobotExecutor {
             .zip(&slots)
             .map(|(slot, object)| (slot.name.clone(), object.id.0.clone()))
             .collect();
-        let objects: Vec<ObjectPose> = slots.iter().map(|object| object.pose).collect();
-        let start_in_anchor = skill.spec.augmentation.start.frame == StartFrame::Anchor;
+        let mut objects: Vec<ObjectPose> = slots.iter().map(|object| object.pose).collect();
+        // A placing skill plans with its anchor moved to the first free spot.
         let here = pose_of(&self.state);
+        let spot = match skill.spec.anchor {
+            Frame::Object(slot) => slots.get(slot).and_then(|anchor| {
+                let hand = [here.position.x, here.position.y, here.position.z];
+                crate::placement::choose_spot(skill, anchor, scene, hand)
+                    .map(|spot| spot.map(|spot| (slot, spot)))
+            }),
+            Frame::Base => None,
+        }
+        .transpose()?;
+        let moved_scene;
+        let scene = match &spot {
+            Some((slot, spot)) => {
+                objects[*slot] = spot.anchor;
+                let mut moved = scene.clone();
+                let anchor_id = &slots[*slot].id;
+                for object in moved.objects.iter_mut().filter(|o| &o.id == anchor_id) {
+                    object.pose = spot.anchor;
+                }
+                moved_scene = moved;
+                &moved_scene
+            }
+            None => scene,
+        };
+        let start_in_anchor = skill.spec.augmentation.start.frame == StartFrame::Anchor;
         let nearest = skill.nearest_start(&objects, &here);
         let central = skill.central_start(&objects, &here);
         let approach = self.approach(&call.skill, nearest.zip(central), start_in_anchor)?;
@@ -571,6 +595,9 @@ impl RobotExecutor {
             self.gripper = if last[8] > 0.0 { 1.0 } else { -1.0 };
         }
         let mut detail = approach;
+        if let Some((_, spot)) = &spot {
+            detail.push_str(&format!("letting go at {}; ", spot.note));
+        }
         detail.push_str(&format!(
             "candidate {} of {}, {:.1} s, tracking error ≤ {:.1} mm",
             index + 1,

@@ -13,6 +13,7 @@
 //!   kinematics.
 //! - [`rollout`]: one skill alone in a simulator, judged by its `success.rhai`.
 //! - [`timing`]: timing for untimed trajectories, checked against the joints.
+//! - [`placement`]: where a placing skill lets go, beside what is already there.
 //! - [`executor`]: [`executor::RobotExecutor`], the script executor that moves a robot.
 //!
 //! Invariant: the host knows plugins only through `drom-plugin-sdk`'s C ABI; no plugin
@@ -23,6 +24,7 @@ pub mod envelope;
 mod error;
 pub mod executor;
 pub mod kinematics;
+pub mod placement;
 pub mod plugin;
 pub mod robot;
 pub mod rollout;

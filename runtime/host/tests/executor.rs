@@ -211,3 +211,66 @@ fn a_call_draws_again_when_no_candidate_is_feasible() {
     assert!(text.contains("in 1 draw:"), "{text}");
     assert_eq!(*asked.lock().unwrap(), 1);
 }
+
+#[test]
+fn a_second_cube_for_the_drawer_is_planned_beside_the_first() {
+    let place = skill("place_in_drawer");
+    let region = place.spec.augmentation.start.region.unwrap();
+    let centre: Vec<f64> = (0..3)
+        .map(|i| 0.5 * (region.min[i] + region.max[i]))
+        .collect();
+    let demo_start = place.demo_start(0, &[]).unwrap();
+    let q = demo_start.orientation.quaternion();
+    let tcp = [centre[0], centre[1], centre[2], q.i, q.j, q.k, q.w];
+    let drawer = [0.60, 0.0, 0.12, 180.0];
+    // Where the demos let go (7 cm in front of the closed handle, towards the robot),
+    // a cube already lies.
+    let objects = serde_json::json!([
+        {"id": "drawer", "type": "drawer", "pose": drawer},
+        {"id": "blue", "type": "cube", "pose": [0.53, 0.01, 0.065, 0.0]},
+    ]);
+    let mut spec = load_robot(&root().join("robots/panda/robot.yaml")).unwrap();
+    let yaml = |v: serde_json::Value| serde_yaml::to_value(v).unwrap();
+    spec.driver = Some(PluginUse {
+        plugin: "example".to_string(),
+        config: yaml(serde_json::json!({"robot": "panda", "tcp": tcp})),
+    });
+    spec.perception = Some(PluginUse {
+        plugin: "example".to_string(),
+        config: yaml(serde_json::json!({ "objects": objects })),
+    });
+    let robot = Robot::open(&spec, &SearchPath(vec![common::plugin_dir().clone()])).unwrap();
+    let asked = Arc::new(Mutex::new(Vec::new()));
+    let record = asked.clone();
+    let mut rise = recording_source(Arc::new(Mutex::new(Vec::new())));
+    let source: drom_host::executor::CandidateSource = Box::new(move |call, scene, start| {
+        record
+            .lock()
+            .unwrap()
+            .push(scene.find("drawer").unwrap().pose);
+        rise(call, scene, start)
+    });
+    let mut executor = RobotExecutor::new(robot, vec![place], source).unwrap();
+    let scene = executor.scene();
+    let call = SkillCall {
+        skill: "place_in_drawer".to_string(),
+        args: Vec::new(),
+        line: 1,
+        step: 1,
+    };
+    let outcome = executor.execute(&call, &scene).unwrap();
+    assert!(
+        outcome.detail.contains("letting go at spot 2 of"),
+        "{}",
+        outcome.detail
+    );
+    let planned = asked.lock().unwrap()[0];
+    // Spot 2 lies 6.5 cm deeper in the drawer: the drawer is planned 6.5 cm further out.
+    assert!((planned.position[0] - 0.665).abs() < 1e-9, "{planned:?}");
+    assert!(planned.position[1].abs() < 1e-9, "{planned:?}");
+    // The scene itself is not moved.
+    assert_eq!(
+        executor.scene().find("drawer").unwrap().pose.position[0],
+        0.60
+    );
+}
