@@ -22,6 +22,15 @@ fn root() -> PathBuf {
 /// The Panda's description driven by the example plugin, its TCP starting at `tcp`, seeing
 /// a red cube at `cube` (`x, y, z, yaw°`).
 fn panda(tcp: [f64; 7], cube: [f64; 4]) -> Robot {
+    panda_seeing(
+        tcp,
+        serde_json::json!([{"id": "red", "type": "cube", "pose": cube}]),
+    )
+}
+
+/// The Panda's description driven by the example plugin, its TCP at `tcp`, seeing `objects`
+/// (the example perception's `objects` config).
+fn panda_seeing(tcp: [f64; 7], objects: serde_json::Value) -> Robot {
     let mut spec = load_robot(&root().join("robots/panda/robot.yaml")).unwrap();
     let yaml = |v: serde_json::Value| serde_yaml::to_value(v).unwrap();
     spec.driver = Some(PluginUse {
@@ -30,9 +39,7 @@ fn panda(tcp: [f64; 7], cube: [f64; 4]) -> Robot {
     });
     spec.perception = Some(PluginUse {
         plugin: "example".to_string(),
-        config: yaml(serde_json::json!({
-            "objects": [{"id": "red", "type": "cube", "pose": cube}]
-        })),
+        config: yaml(serde_json::json!({ "objects": objects })),
     });
     Robot::open(&spec, &SearchPath(vec![common::plugin_dir().clone()])).unwrap()
 }
@@ -229,17 +236,7 @@ fn a_second_cube_for_the_drawer_is_planned_beside_the_first() {
         {"id": "drawer", "type": "drawer", "pose": drawer},
         {"id": "blue", "type": "cube", "pose": [0.53, 0.01, 0.065, 0.0]},
     ]);
-    let mut spec = load_robot(&root().join("robots/panda/robot.yaml")).unwrap();
-    let yaml = |v: serde_json::Value| serde_yaml::to_value(v).unwrap();
-    spec.driver = Some(PluginUse {
-        plugin: "example".to_string(),
-        config: yaml(serde_json::json!({"robot": "panda", "tcp": tcp})),
-    });
-    spec.perception = Some(PluginUse {
-        plugin: "example".to_string(),
-        config: yaml(serde_json::json!({ "objects": objects })),
-    });
-    let robot = Robot::open(&spec, &SearchPath(vec![common::plugin_dir().clone()])).unwrap();
+    let robot = panda_seeing(tcp, objects);
     let asked = Arc::new(Mutex::new(Vec::new()));
     let record = asked.clone();
     let mut rise = recording_source(Arc::new(Mutex::new(Vec::new())));
