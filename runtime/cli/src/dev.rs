@@ -613,6 +613,7 @@ impl Session {
                     &generation.loaded,
                     &job,
                     &mut Progress(state.clone()),
+                    &|_| {},
                 )
                 .and_then(|trained| swap_in(&staging, &model).map(|()| trained));
                 if let Some(training) = state

@@ -63,7 +63,7 @@ pub struct TrainArgs {
     #[command(flatten)]
     model: ModelArgs,
     /// YAML config (model, diffusion, train); default: the paper's model, fast schedule.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "resume")]
     config: Option<PathBuf>,
     /// Epochs (overrides the config).
     #[arg(long)]
@@ -263,7 +263,28 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         last_loss: f32::NAN,
         plain: !cli.json && !std::io::stderr().is_terminal(),
     };
-    let trained = run_training(&loaded, &job, &mut observer);
+    // Augmenting the datasets that are missing can take minutes before the first step.
+    let n_skills = loaded.skills.skills.len();
+    let reported = std::sync::atomic::AtomicUsize::new(0);
+    let (augment_bar, plain) = (observer.bar.clone(), observer.plain);
+    let augmented = |report: &drom_dataset::SkillReport| {
+        let n = reported.fetch_add(1, std::sync::atomic::Ordering::Relaxed) + 1;
+        let what = match (&report.outcome, &report.manifest) {
+            (drom_dataset::SkillOutcome::Generated, Some(entry)) => format!(
+                "augmented: {} trajectories in {:.0} s",
+                entry.n_trajectories, entry.elapsed_s
+            ),
+            (drom_dataset::SkillOutcome::Failed(error), _) => format!("failed: {error}"),
+            _ => return,
+        };
+        let text = format!("dataset {n:>2}/{n_skills} {}: {what}", report.skill);
+        if plain {
+            eprintln!("{text}");
+        } else {
+            augment_bar.println(text);
+        }
+    };
+    let trained = run_training(&loaded, &job, &mut observer, &augmented);
     observer.bar.finish_and_clear();
     let Trained {
         manifest: ckpt,
@@ -310,9 +331,20 @@ pub fn run_training(
     loaded: &crate::load::Loaded,
     job: &TrainJob,
     observer: &mut dyn TrainObserver,
+    augmented: &(dyn Fn(&drom_dataset::SkillReport) + Sync),
 ) -> anyhow::Result<Trained> {
     let dir = job.dir.clone();
     let device = job.device.clone();
+    // A bad config is named before minutes of augmentation, not after.
+    let requested_config = job
+        .config
+        .as_ref()
+        .map(|path| -> anyhow::Result<Config> {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("cannot read {}", path.display()))?;
+            Config::from_yaml(&text).with_context(|| format!("in {}", path.display()))
+        })
+        .transpose()?;
     let cache = Cache::new(drom_home());
     let replay = crate::sim::SimReplay {
         robots: &loaded.robots,
@@ -327,7 +359,7 @@ pub fn run_training(
             only: Vec::new(),
         },
         job.replay.then_some(&replay as &dyn drom_dataset::Replay),
-        &|_| {},
+        augmented,
     );
     if report.n_failed() > 0 {
         bail!(
@@ -367,14 +399,7 @@ pub fn run_training(
         }
         (previous.config, Some(state))
     } else {
-        let mut config = match &job.config {
-            Some(path) => {
-                let text = std::fs::read_to_string(path)
-                    .with_context(|| format!("cannot read {}", path.display()))?;
-                Config::from_yaml(&text).with_context(|| format!("in {}", path.display()))?
-            }
-            None => Config::paper(),
-        };
+        let mut config = requested_config.unwrap_or_else(Config::paper);
         config.model.max_objects = dataset.n_objects;
         config.model.horizon = dataset.horizon;
         (config, None)
