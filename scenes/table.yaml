@@ -9,4 +9,4 @@ objects:
   - {id: purple, type: cube, x: 0.47, y: -0.07, z: 0.02, yaw_deg: 20}
   - {id: gray,   type: cube, x: 0.33, y: 0.09,  z: 0.02, yaw_deg: 45}
   - {id: yellow, type: cube, x: 0.22, y: -0.05, z: 0.02, yaw_deg: 5}
-  - {id: drawer, type: drawer, x: 0.62, y: 0.0, z: 0.12, yaw_deg: 180}
+  - {id: drawer, type: drawer, x: 0.70, y: 0.0, z: 0.12, yaw_deg: 180}

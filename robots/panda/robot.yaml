@@ -37,7 +37,7 @@ driver:
     drawer:
       id: drawer
       joint: drawer_slide
-      pose: [0.62, 0.0, 0.12, 180]
+      pose: [0.70, 0.0, 0.12, 180]
       body: cabinet
       interior_site: drawer_interior
       interior_half_size: [0.125, 0.14, 0.03]

@@ -14,7 +14,7 @@ augmentation:
   count: 300
   objects:
     drawer:
-      x: [0.56, 0.68]
+      x: [0.64, 0.76]
       y: [-0.12, 0.12]
       z: [0.08, 0.16]
       yaw_deg: [160, 200]

@@ -20,7 +20,7 @@
 //!     scenes: {cubes: mjcf/cubes.xml, drawer: mjcf/drawer.xml}
 //!     scene: drawer
 //!     objects: {cube: {bodies: [red, blue], half_height: 0.025}}
-//!     drawer: {id: drawer, joint: drawer_slide, pose: [0.62, 0.0, 0.12, 180]}
+//!     drawer: {id: drawer, joint: drawer_slide, pose: [0.70, 0.0, 0.12, 180]}
 //! ```
 //! Relative scene paths are resolved against `robot_folder`, which the host adds.
 

@@ -4,22 +4,22 @@
 
   Drawer (as the bundled demos assume, runtime/demogen/src/recipes.rs DRAWER_FRONT):
     the drawer body's frame IS the project's drawer object pose when closed:
-    (x 0.62, y 0, z 0.12, yaw 180 deg), the grasp point on the handle; its x axis points
+    (x 0.70, y 0, z 0.12, yaw 180 deg), the grasp point on the handle; its x axis points
     at the robot (base -x). Site `drawer_handle` marks that point.
     `drawer_slide`: slide joint along the drawer's x (base -x), 0 = closed .. 0.25 m open
     (open_drawer pulls 0.20 m); damping 10 N s/m, friction loss 1 N.
     Handle: a round bar, 2 cm thick and 14 cm long, along y, centred on the grasp point
-      (closed: base x 0.61..0.63, z 0.11..0.13), on two standoffs to the front panel;
-      the Panda grasps it with the hand tilted 45° down (recipes.rs into_handle()). The bar
-      stands 4 cm proud of the front panel (standoffs 4 cm long): opening the tilted
-      gripper moves one finger towards the panel, and with less room it pushed the drawer
-      shut again on release.
-    Front panel: base x 0.67..0.685, y +-0.17, z 0.03..0.21.
-    Box (closed): floor top z 0.04, walls up to z 0.10, interior base x 0.685..0.935,
-      y +-0.14, z 0.04..0.10; site `drawer_interior` at its centre (0.81, 0, 0.07).
-      Open 0.20 m: interior x 0.485..0.735, so place_in_drawer's release point (object
-      frame (0.07, 0, -0.04): base (0.55, 0, 0.08)) is inside with the floor 4 cm lower.
-    Cabinet (a mocap body, moved by resets; default pose below): outer base x 0.685..0.985,
+      (closed: base x 0.69..0.71, z 0.11..0.13), on two standoffs to the front panel;
+      the Panda grasps it with the hand tilted 55° down and its fingers 5 cm apart
+      (recipes.rs GRASP_TILT_DEG, AROUND_HANDLE). The bar stands 4 cm proud of the front
+      panel (standoffs 4 cm long): opening the tilted gripper moves one finger towards the
+      panel, and with less room it pushed the drawer shut again on release.
+    Front panel: base x 0.75..0.765, y +-0.17, z 0.03..0.21.
+    Box (closed): floor top z 0.04, walls up to z 0.10, interior base x 0.765..1.015,
+      y +-0.14, z 0.04..0.10; site `drawer_interior` at its centre (0.89, 0, 0.07).
+      Open 0.20 m: interior x 0.565..0.815, so place_in_drawer's release point (object
+      frame (0.07, 0, -0.04): base (0.63, 0, 0.08)) is inside with the floor 4 cm lower.
+    Cabinet (a mocap body, moved by resets; default pose below): outer base x 0.765..1.065,
       y +-0.18, z 0..0.24, open at the front.
   Cubes: as in cubes.xml but moved to the robot's left (y 0.26..0.36), clear of the drawer.
   Mug: body `mug`, free joint `mug_joint`, on the robot's right; a solid cylinder
@@ -66,16 +66,16 @@
     <light name="key" pos="0.4 -0.6 2.0" dir="0 0.3 -1" directional="true" diffuse="0.7 0.7 0.7"/>
     <light name="fill" pos="1.5 1.0 1.5" dir="-1 -0.6 -1" directional="true" diffuse="0.3 0.3 0.3"/>
     <geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.75" material="floor"/>
-    <geom name="table" type="box" size="0.6 0.8 0.02" pos="0.35 0 -0.02" material="table"
+    <geom name="table" type="box" size="0.7 0.8 0.02" pos="0.45 0 -0.02" material="table"
           friction="0.9 0.005 0.0001"/>
     <camera name="overview" pos="1.35 -0.95 0.85" xyaxes="0.7649 0.6441 0 -0.3394 0.4031 0.8499"
             fovy="45"/>
 
     <!-- The cabinet is a mocap body whose frame is the drawer object's pose (the closed
          handle's grasp point, x towards the robot): a reset moves it, drawer and all, to
-         the pose a rollout asks for. Geoms are in that frame: u = 0.62 - x, v = -y,
+         the pose a rollout asks for. Geoms are in that frame: u = 0.70 - x, v = -y,
          w = z - 0.12 at the default pose below. -->
-    <body name="cabinet" mocap="true" pos="0.62 0 0.12" quat="0 0 0 1" childclass="cabinet">
+    <body name="cabinet" mocap="true" pos="0.70 0 0.12" quat="0 0 0 1" childclass="cabinet">
       <geom name="cabinet_bottom" size="0.15 0.18 0.01" pos="-0.215 0 -0.11"/>
       <geom name="cabinet_top" size="0.15 0.18 0.01" pos="-0.215 0 0.11"/>
       <geom name="cabinet_left" size="0.15 0.01 0.10" pos="-0.215 -0.17 0"/>

@@ -143,12 +143,12 @@ fn facing() -> UnitQuaternion<f64> {
     from_axes([0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0])
 }
 
-/// The Panda's drawer grasp: pointing into the handle (−x of the object) but tilted 45°
-/// down, fingers closing across the bar. A Panda cannot hold its hand level at handle
+/// The Panda's drawer grasp: pointing into the handle (−x of the object) but tilted
+/// `tilt_deg` down, fingers closing across the bar. A Panda cannot hold its hand level at handle
 /// height this close to its base (joint 6 runs out of range); tilted, the whole grab /
 /// open / close path stays reachable from home.
-fn into_handle() -> UnitQuaternion<f64> {
-    let tilt = std::f64::consts::FRAC_PI_4;
+fn into_handle(tilt_deg: f64) -> UnitQuaternion<f64> {
+    let tilt = tilt_deg.to_radians();
     from_axes(
         [0.0, -1.0, 0.0],
         [-tilt.sin(), 0.0, tilt.cos()],
@@ -190,10 +190,19 @@ fn fanuc_range(yaw_center_deg: f64, symmetry_deg: Option<f64>) -> Range {
 
 const OPEN: f64 = -1.0;
 const CLOSED: f64 = 1.0;
+/// 5 cm between the fingers: enough round the 2 cm handle bar, and the finger on the
+/// panel's side stays clear of it with the hand tilted.
+const AROUND_HANDLE: f64 = -0.25;
 const PANDA_HOME: [f64; 3] = [0.30, 0.0, 0.45];
 const FANUC_HOME: [f64; 3] = [0.45, 0.10, 0.65];
-/// The drawer as the Franka scenes have it: facing the robot, 0.62 m in front.
-const DRAWER_FRONT: (f64, f64, f64, f64) = (0.62, 0.0, 0.12, 180.0);
+/// How far the hand tilts down from level to grasp the handle and to push the drawer
+/// shut. Less tilt runs joint 6 onto its stop as the drawer comes out; 60° puts the finger
+/// on the panel's side onto the panel (robots/panda/README.md).
+const GRASP_TILT_DEG: f64 = 55.0;
+const PUSH_TILT_DEG: f64 = 45.0;
+/// The drawer as the Franka scenes have it: facing the robot, 0.70 m in front (at 0.62 the
+/// open handle was too near the base for most of the augmented grasps).
+const DRAWER_FRONT: (f64, f64, f64, f64) = (0.70, 0.0, 0.12, 180.0);
 /// The four handle orientations of the multi-mode FANUC skills.
 const MODES: [f64; 4] = [0.0, 90.0, 180.0, 270.0];
 
@@ -232,14 +241,14 @@ pub fn all() -> Vec<Recipe> {
         },
         Recipe {
             skill: "grab_handle",
-            demos: [(object(dx, dy, dz, dyaw), "drawer in front of the robot", [0.56, 0.68], [-0.12, 0.12], [160.0, 200.0]), (object(0.38, 0.46, 0.12, -90.0), "drawer to the robot's left, turned 90°", [0.30, 0.46], [0.40, 0.52], [-110.0, -70.0])]
+            demos: [(object(dx, dy, dz, dyaw), "drawer in front of the robot", [0.64, 0.76], [-0.12, 0.12], [160.0, 200.0]), (object(0.38, 0.46, 0.12, -90.0), "drawer to the robot's left, turned 90°", [0.30, 0.46], [0.40, 0.52], [-110.0, -70.0])]
                 .into_iter()
                 .map(|(drawer, note, x, y, yaw)| DemoRecipe {
                     note,
                     objects: vec![("drawer", drawer)],
                     start: Start::Base(pose(PANDA_HOME, down(0.0))),
-                    initial_gripper: OPEN,
-                    keys: vec![key([0.12, 0.0, 0.0], into_handle(), 2.2, 0.25).via().arc(0.1), key([0.005, 0.0, 0.0], into_handle(), 1.0, 0.6).grip(CLOSED)],
+                    initial_gripper: AROUND_HANDLE,
+                    keys: vec![key([0.12, 0.0, 0.0], into_handle(GRASP_TILT_DEG), 2.2, 0.25).via().arc(0.1), key([0.005, 0.0, 0.0], into_handle(GRASP_TILT_DEG), 1.0, 0.6).grip(CLOSED)],
                     ranges: vec![("drawer", Range { x, y, z: [0.08, 0.16], yaw_deg: yaw, symmetry_deg: None })],
                 })
                 .collect(),
@@ -249,9 +258,9 @@ pub fn all() -> Vec<Recipe> {
             demos: vec![DemoRecipe {
                 note: "handle held; drawer pulled straight out 20 cm, handle released, hand withdrawn",
                 objects: vec![("drawer", object(dx, dy, dz, dyaw))],
-                start: Start::Anchor(pose([0.005, 0.0, 0.0], into_handle())),
+                start: Start::Anchor(pose([0.005, 0.0, 0.0], into_handle(GRASP_TILT_DEG))),
                 initial_gripper: CLOSED,
-                keys: vec![key([0.20, 0.0, 0.0], into_handle(), 2.6, 0.6).grip(OPEN), key([0.25, 0.0, 0.05], into_handle(), 1.2, 0.2)],
+                keys: vec![key([0.20, 0.0, 0.0], into_handle(GRASP_TILT_DEG), 2.6, 0.6).grip(AROUND_HANDLE), key([0.25, 0.0, 0.05], into_handle(GRASP_TILT_DEG), 1.2, 0.2)],
                 ranges: vec![],
             }],
         },
@@ -283,12 +292,12 @@ pub fn all() -> Vec<Recipe> {
                 keys: vec![
                     // In front of the open handle, but not so close to the base that the
                     // tilted hand runs out of joint range.
-                    key([0.27, 0.0, 0.0], into_handle(), 2.0, 0.2).via().arc(0.08),
-                    key([0.215, 0.0, 0.0], into_handle(), 0.8, 0.15).via(),
+                    key([0.27, 0.0, 0.0], into_handle(PUSH_TILT_DEG), 2.0, 0.2).via().arc(0.08),
+                    key([0.215, 0.0, 0.0], into_handle(PUSH_TILT_DEG), 0.8, 0.15).via(),
                     // The open fingers straddle the bar; their tips push the front panel,
                     // which stands 4 cm behind it, until the drawer stops.
-                    key([-0.015, 0.0, 0.0], into_handle(), 2.0, 0.2).via(),
-                    key([0.15, 0.0, 0.08], into_handle(), 1.0, 0.2),
+                    key([-0.015, 0.0, 0.0], into_handle(PUSH_TILT_DEG), 2.0, 0.2).via(),
+                    key([0.15, 0.0, 0.08], into_handle(PUSH_TILT_DEG), 1.0, 0.2),
                 ],
                 ranges: vec![],
             }],

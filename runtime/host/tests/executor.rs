@@ -229,12 +229,12 @@ fn a_second_cube_for_the_drawer_is_planned_beside_the_first() {
     let demo_start = place.demo_start(0, &[]).unwrap();
     let q = demo_start.orientation.quaternion();
     let tcp = [centre[0], centre[1], centre[2], q.i, q.j, q.k, q.w];
-    let drawer = [0.60, 0.0, 0.12, 180.0];
+    let drawer = [0.68, 0.0, 0.12, 180.0];
     // Where the demos let go (7 cm in front of the closed handle, towards the robot),
     // a cube already lies.
     let objects = serde_json::json!([
         {"id": "drawer", "type": "drawer", "pose": drawer},
-        {"id": "blue", "type": "cube", "pose": [0.53, 0.01, 0.065, 0.0]},
+        {"id": "blue", "type": "cube", "pose": [0.61, 0.01, 0.065, 0.0]},
     ]);
     let robot = panda_seeing(tcp, objects);
     let asked = Arc::new(Mutex::new(Vec::new()));
@@ -263,11 +263,11 @@ fn a_second_cube_for_the_drawer_is_planned_beside_the_first() {
     );
     let planned = asked.lock().unwrap()[0];
     // Spot 2 lies 6.5 cm deeper in the drawer: the drawer is planned 6.5 cm further out.
-    assert!((planned.position[0] - 0.665).abs() < 1e-9, "{planned:?}");
+    assert!((planned.position[0] - 0.745).abs() < 1e-9, "{planned:?}");
     assert!(planned.position[1].abs() < 1e-9, "{planned:?}");
     // The scene itself is not moved.
     assert_eq!(
         executor.scene().find("drawer").unwrap().pose.position[0],
-        0.60
+        0.68
     );
 }
