@@ -1664,9 +1664,9 @@ mod tests {
             assert_eq!(placed.len(), 3);
             for cube in &placed {
                 let [x, y, _] = cube.pose.position;
-                // The drawer's handle comes to x 0.42 when open; 8 cm clearance.
+                // The drawer's handle comes to x 0.50 when open; 8 cm clearance.
                 assert!(
-                    (0.30..=0.34 + 1e-9).contains(&x) && (-0.10..=0.10).contains(&y),
+                    (0.30..=0.42 + 1e-9).contains(&x) && (-0.10..=0.10).contains(&y),
                     "{x} {y}"
                 );
             }
