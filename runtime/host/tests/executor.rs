@@ -128,17 +128,23 @@ fn a_hand_outside_the_skills_start_region_is_moved_into_it_first() {
     assert_inside(&stack, cube, &start);
 }
 
+/// The TCP (x y z qx qy qz qw) at the centre of `skill`'s start region, oriented as its
+/// first demo starts.
+fn hand_at_start_region_centre(skill: &drom_core::skill::Skill) -> [f64; 7] {
+    let region = skill.spec.augmentation.start.region.unwrap();
+    let centre: Vec<f64> = (0..3)
+        .map(|i| 0.5 * (region.min[i] + region.max[i]))
+        .collect();
+    let demo_start = skill.demo_start(0, &[]).unwrap();
+    let q = demo_start.orientation.quaternion();
+    [centre[0], centre[1], centre[2], q.i, q.j, q.k, q.w]
+}
+
 #[test]
 fn a_hand_inside_the_start_region_starts_where_it_is() {
     let stack = skill("stack_cube");
     let cube = [0.40, 0.0, 0.025, 30.0];
-    let region = stack.spec.augmentation.start.region.unwrap();
-    let centre: Vec<f64> = (0..3)
-        .map(|i| 0.5 * (region.min[i] + region.max[i]))
-        .collect();
-    let demo_start = stack.demo_start(0, &[]).unwrap();
-    let q = demo_start.orientation.quaternion();
-    let tcp = [centre[0], centre[1], centre[2], q.i, q.j, q.k, q.w];
+    let tcp = hand_at_start_region_centre(&stack);
     let (detail, start) = stack_from(&stack, tcp, cube);
     assert!(!detail.contains("moved"), "{detail}");
     assert!(
@@ -222,13 +228,7 @@ fn a_call_draws_again_when_no_candidate_is_feasible() {
 #[test]
 fn a_second_cube_for_the_drawer_is_planned_beside_the_first() {
     let place = skill("place_in_drawer");
-    let region = place.spec.augmentation.start.region.unwrap();
-    let centre: Vec<f64> = (0..3)
-        .map(|i| 0.5 * (region.min[i] + region.max[i]))
-        .collect();
-    let demo_start = place.demo_start(0, &[]).unwrap();
-    let q = demo_start.orientation.quaternion();
-    let tcp = [centre[0], centre[1], centre[2], q.i, q.j, q.k, q.w];
+    let tcp = hand_at_start_region_centre(&place);
     let drawer = [0.68, 0.0, 0.12, 180.0];
     // Where the demos let go (7 cm in front of the closed handle, towards the robot),
     // a cube already lies.
