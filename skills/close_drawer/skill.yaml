@@ -31,7 +31,7 @@ planner:
       thinking: "simple: close_drawer"
       plan:
         - {action: close_drawer}
-# The world a simulator starts this skill in: the drawer open 20 cm.
+# The world a simulator starts this skill in: the drawer open 21 cm, as open_drawer leaves it.
 simulation:
   scene: drawer
-  joints: {drawer_slide: 0.2}
+  joints: {drawer_slide: 0.21}

@@ -70,8 +70,8 @@ planner:
             - {action: pick_cube, object: each}
             - {action: place_in_drawer}
         - {action: close_drawer}
-# The world a simulator starts this skill in: the drawer open 20 cm, a cube in the hand.
+# The world a simulator starts this skill in: the drawer open 21 cm, as open_drawer leaves it, a cube in the hand.
 simulation:
   scene: drawer
-  joints: {drawer_slide: 0.2}
+  joints: {drawer_slide: 0.21}
   held: cube

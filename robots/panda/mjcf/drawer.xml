@@ -7,7 +7,7 @@
     (x 0.70, y 0, z 0.12, yaw 180 deg), the grasp point on the handle; its x axis points
     at the robot (base -x). Site `drawer_handle` marks that point.
     `drawer_slide`: slide joint along the drawer's x (base -x), 0 = closed .. 0.25 m open
-    (open_drawer pulls 0.20 m); damping 10 N s/m, friction loss 1 N.
+    (open_drawer pulls 0.22 m); damping 10 N s/m, friction loss 1 N.
     Handle: a round bar, 2 cm thick and 14 cm long, along y, centred on the grasp point
       (closed: base x 0.69..0.71, z 0.11..0.13), on two standoffs to the front panel;
       the Panda grasps it with the hand tilted 55° down and its fingers 5 cm apart
@@ -17,7 +17,7 @@
     Front panel: base x 0.75..0.765, y +-0.17, z 0.03..0.21.
     Box (closed): floor top z 0.04, walls up to z 0.10, interior base x 0.765..1.015,
       y +-0.14, z 0.04..0.10; site `drawer_interior` at its centre (0.89, 0, 0.07).
-      Open 0.20 m: interior x 0.565..0.815, so place_in_drawer's release point (object
+      Open 0.22 m: interior x 0.545..0.795, so place_in_drawer's release point (object
       frame (0.07, 0, -0.04): base (0.63, 0, 0.08)) is inside with the floor 4 cm lower.
     Cabinet (a mocap body, moved by resets; default pose below): outer base x 0.765..1.065,
       y +-0.18, z 0..0.24, open at the front.
@@ -86,7 +86,7 @@
       <body name="drawer" childclass="wood">
         <joint name="drawer_slide" type="slide" axis="1 0 0" range="0 0.25" damping="10"
                frictionloss="1" armature="0.05"/>
-        <!-- A round bar: the Panda grasps it with the hand tilted 45° (recipes.rs
+        <!-- A round bar: the Panda grasps it with the hand tilted 55° (recipes.rs
              into_handle()), which would meet a square bar on its edges. -->
         <geom name="drawer_handle" type="cylinder" size="0.01 0.07" pos="0 0 0" quat="0.70710678 0.70710678 0 0" material="metal"
               friction="1.0 0.005 0.0001"/>

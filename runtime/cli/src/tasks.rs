@@ -1293,8 +1293,8 @@ fn runnable_step(classified: &Classified, world: &World) -> Option<PlanStep> {
         .then_some(step)
 }
 
-/// How far `open_drawer` pulls the drawer towards the robot (its demos pull 0.20 m).
-const DRAWER_OPEN_TRAVEL_M: f64 = 0.20;
+/// How far `open_drawer` pulls the drawer towards the robot (its demos pull 0.22 m).
+const DRAWER_OPEN_TRAVEL_M: f64 = 0.22;
 /// Cube centres stay this far towards the robot from the open drawer's handle: the front
 /// panel sweeps the table 5 cm behind it, and a hand gripping a cube spans ±10 cm at the
 /// handle's height.
@@ -1664,9 +1664,9 @@ mod tests {
             assert_eq!(placed.len(), 3);
             for cube in &placed {
                 let [x, y, _] = cube.pose.position;
-                // The drawer's handle comes to x 0.50 when open; 8 cm clearance.
+                // The drawer's handle comes to x 0.48 when open; 8 cm clearance.
                 assert!(
-                    (0.30..=0.42 + 1e-9).contains(&x) && (-0.10..=0.10).contains(&y),
+                    (0.30..=0.40 + 1e-9).contains(&x) && (-0.10..=0.10).contains(&y),
                     "{x} {y}"
                 );
             }

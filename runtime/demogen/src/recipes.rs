@@ -143,6 +143,18 @@ fn facing() -> UnitQuaternion<f64> {
     from_axes([0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0])
 }
 
+/// Pointing down into the object (−x) at `tilt_deg` below level, fingers side by side
+/// along y: their fronts push a panel while the hand's body, which sits behind them at
+/// this tilt, stays clear of the panel's top edge and the cabinet above it.
+fn onto_panel(tilt_deg: f64) -> UnitQuaternion<f64> {
+    let tilt = tilt_deg.to_radians();
+    from_axes(
+        [-tilt.sin(), 0.0, tilt.cos()],
+        [0.0, 1.0, 0.0],
+        [-tilt.cos(), 0.0, -tilt.sin()],
+    )
+}
+
 /// The Panda's drawer grasp: pointing into the handle (−x of the object) but tilted
 /// `tilt_deg` down, fingers closing across the bar. A Panda cannot hold its hand level at handle
 /// height this close to its base (joint 6 runs out of range); tilted, the whole grab /
@@ -199,7 +211,11 @@ const FANUC_HOME: [f64; 3] = [0.45, 0.10, 0.65];
 /// shut. Less tilt runs joint 6 onto its stop as the drawer comes out; 60° puts the finger
 /// on the panel's side onto the panel (robots/panda/README.md).
 const GRASP_TILT_DEG: f64 = 55.0;
-const PUSH_TILT_DEG: f64 = 45.0;
+const PUSH_TILT_DEG: f64 = 70.0;
+/// Where close_drawer's fingertips come down in front of the open drawer's panel.
+const PANEL_PUSH_START_M: f64 = 0.235;
+/// How far open_drawer's demo pulls; the drawer's slide stops at 0.25 m.
+const OPEN_DRAWER_PULL_M: f64 = 0.22;
 /// The drawer as the Franka scenes have it: facing the robot, 0.70 m in front (at 0.62 the
 /// open handle was too near the base for most of the augmented grasps).
 const DRAWER_FRONT: (f64, f64, f64, f64) = (0.70, 0.0, 0.12, 180.0);
@@ -256,11 +272,13 @@ pub fn all() -> Vec<Recipe> {
         Recipe {
             skill: "open_drawer",
             demos: vec![DemoRecipe {
-                note: "handle held; drawer pulled straight out 20 cm, handle released, hand withdrawn",
+                note: "handle held; drawer pulled straight out 22 cm, handle released, hand withdrawn",
                 objects: vec![("drawer", object(dx, dy, dz, dyaw))],
                 start: Start::Anchor(pose([0.005, 0.0, 0.0], into_handle(GRASP_TILT_DEG))),
                 initial_gripper: CLOSED,
-                keys: vec![key([0.20, 0.0, 0.0], into_handle(GRASP_TILT_DEG), 2.6, 0.6).grip(AROUND_HANDLE), key([0.25, 0.0, 0.05], into_handle(GRASP_TILT_DEG), 1.2, 0.2)],
+                // The hand lags the pull by 1-2 cm against the drawer's damping, so the demo
+                // overshoots the 20 cm the later skills need.
+                keys: vec![key([OPEN_DRAWER_PULL_M, 0.0, 0.0], into_handle(GRASP_TILT_DEG), 2.6, 0.6).grip(AROUND_HANDLE), key([OPEN_DRAWER_PULL_M + 0.035, 0.0, 0.05], into_handle(GRASP_TILT_DEG), 1.2, 0.2)],
                 ranges: vec![],
             }],
         },
@@ -285,19 +303,20 @@ pub fn all() -> Vec<Recipe> {
         Recipe {
             skill: "close_drawer",
             demos: vec![DemoRecipe {
-                note: "from above the open drawer; fingers brought to its front and pushed it shut",
+                note: "from above the open drawer; hand brought over the front panel, lowered in front of it and pushed it shut",
                 objects: vec![("drawer", object(dx, dy, dz, dyaw))],
                 start: Start::Anchor(pose([0.07, 0.0, 0.15], down(180.0))),
                 initial_gripper: OPEN,
                 keys: vec![
-                    // In front of the open handle, but not so close to the base that the
-                    // tilted hand runs out of joint range.
-                    key([0.27, 0.0, 0.0], into_handle(PUSH_TILT_DEG), 2.0, 0.2).via().arc(0.08),
-                    key([0.215, 0.0, 0.0], into_handle(PUSH_TILT_DEG), 0.8, 0.15).via(),
-                    // The open fingers straddle the bar; their tips push the front panel,
-                    // which stands 4 cm behind it, until the drawer stops.
-                    key([-0.015, 0.0, 0.0], into_handle(PUSH_TILT_DEG), 2.0, 0.2).via(),
-                    key([0.15, 0.0, 0.08], into_handle(PUSH_TILT_DEG), 1.0, 0.2),
+                    // Over the panel's top edge (9 cm above the handle) and 2 cm in front of
+                    // a 23 cm open panel, so any opening open_drawer leaves works.
+                    key([PANEL_PUSH_START_M, 0.0, 0.17], onto_panel(PUSH_TILT_DEG), 1.8, 0.1).via(),
+                    // The fingertips meet the panel 4-5 cm above the bar, well clear of it.
+                    key([PANEL_PUSH_START_M, 0.0, 0.025], onto_panel(PUSH_TILT_DEG), 1.0, 0.15).via(),
+                    // Until the panel is flush with the cabinet; the drawer's stop takes the
+                    // last few millimetres.
+                    key([-0.05, 0.0, 0.025], onto_panel(PUSH_TILT_DEG), 2.4, 0.2).via(),
+                    key([0.06, 0.0, 0.16], onto_panel(PUSH_TILT_DEG), 1.0, 0.2),
                 ],
                 ranges: vec![],
             }],
