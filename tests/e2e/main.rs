@@ -13,7 +13,13 @@ use drom_core::skill::{SkillSet, load_skills};
 
 /// The repository root.
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+    // Cargo's path at run time: a target dir shared by several checkouts reuses unchanged
+    // test binaries, whose compile-time path names the checkout that built them.
+    Path::new(
+        &*std::env::var("CARGO_MANIFEST_DIR")
+            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+    )
+    .join("..")
 }
 
 pub fn bundled() -> (RobotSet, SkillSet) {

@@ -694,7 +694,11 @@ mod tests {
     use super::*;
 
     fn skills() -> SkillSet {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let root = std::path::Path::new(
+            &*std::env::var("CARGO_MANIFEST_DIR")
+                .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+        )
+        .join("../..");
         let robots = drom_core::robot::load_robots(&root.join("robots"));
         drom_core::skill::load_skills(&root.join("skills"), &robots)
     }

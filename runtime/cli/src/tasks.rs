@@ -1612,12 +1612,20 @@ mod tests {
     use super::*;
 
     fn table() -> SceneFile {
-        let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../scenes/table.yaml");
+        let path = std::path::Path::new(
+            &*std::env::var("CARGO_MANIFEST_DIR")
+                .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+        )
+        .join("../../scenes/table.yaml");
         load_scene(&path).unwrap()
     }
 
     fn lab_world() -> World {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let root = std::path::Path::new(
+            &*std::env::var("CARGO_MANIFEST_DIR")
+                .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+        )
+        .join("../..");
         let robots = drom_core::robot::load_robots(&root.join("robots"));
         let skills = drom_core::skill::load_skills(&root.join("skills"), &robots);
         let specs: Vec<_> = skills.skills.iter().map(|s| s.spec.clone()).collect();

@@ -15,7 +15,11 @@ use drom_dmp::{AugmentOptions, DemoModel, augment_skill};
 use rayon::prelude::*;
 
 fn bench(c: &mut Criterion) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = Path::new(
+        &*std::env::var("CARGO_MANIFEST_DIR")
+            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+    )
+    .join("../..");
     let robots = load_robots(&root.join("robots"));
     let skills = load_skills(&root.join("skills"), &robots);
     assert!(

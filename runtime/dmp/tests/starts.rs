@@ -11,7 +11,11 @@ use drom_dmp::{AugmentOptions, augment_skill};
 use nalgebra::{UnitQuaternion, Vector3};
 
 fn skills() -> Vec<Skill> {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = PathBuf::from(
+        &*std::env::var("CARGO_MANIFEST_DIR")
+            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+    )
+    .join("../..");
     let robots = load_robots(&root.join("robots"));
     let set = load_skills(&root.join("skills"), &robots);
     assert!(set.errors.is_empty(), "{:?}", set.errors);
@@ -20,7 +24,11 @@ fn skills() -> Vec<Skill> {
 
 #[test]
 fn every_augmented_start_lies_in_the_declared_start_distribution() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = PathBuf::from(
+        &*std::env::var("CARGO_MANIFEST_DIR")
+            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+    )
+    .join("../..");
     let robots = load_robots(&root.join("robots"));
     for mut skill in skills() {
         skill.spec.augmentation.count = 24;

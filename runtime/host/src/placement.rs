@@ -134,7 +134,11 @@ mod tests {
     }
 
     fn placing_skill() -> Skill {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let root = std::path::Path::new(
+            &*std::env::var("CARGO_MANIFEST_DIR")
+                .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+        )
+        .join("../..");
         let robots = drom_core::robot::load_robots(&root.join("robots"));
         let skills = drom_core::skill::load_skills(&root.join("skills"), &robots);
         let mut skill = skills

@@ -16,7 +16,11 @@ use drom_host::robot::Robot;
 use drom_script::{Executor, SkillCall};
 
 fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+    PathBuf::from(
+        &*std::env::var("CARGO_MANIFEST_DIR")
+            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+    )
+    .join("../..")
 }
 
 /// The Panda's description driven by the example plugin, its TCP starting at `tcp`, seeing

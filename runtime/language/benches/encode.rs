@@ -33,7 +33,11 @@ fn bench(c: &mut Criterion) {
         b.iter(|| encoder.encode(&batch).expect("encodes"))
     });
 
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = PathBuf::from(
+        &*std::env::var("CARGO_MANIFEST_DIR")
+            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+    )
+    .join("../..");
     let robots = drom_core::robot::load_robots(&root.join("robots"));
     let skills = drom_core::skill::load_skills(&root.join("skills"), &robots);
     let cache = tempfile::tempdir().expect("temp dir");

@@ -63,7 +63,11 @@ fn bench(c: &mut Criterion) {
         });
     let encoder =
         Encoder::load(&default_model_dir(&home), &Device::flex()).unwrap_or_else(|e| panic!("{e}"));
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+    let root = PathBuf::from(
+        &*std::env::var("CARGO_MANIFEST_DIR")
+            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+    )
+    .join("../..");
     let work = tempfile::tempdir().expect("temp dir");
     let skills_dir = work.path().join("skills");
     copy_dir(&root.join("skills"), &skills_dir);

@@ -26,7 +26,11 @@ fn unit(v: &[f32]) -> bool {
 
 #[test]
 fn matches_sentence_transformers_on_the_reference_sentences() {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/data/minilm_reference.json");
+    let path = Path::new(
+        &*std::env::var("CARGO_MANIFEST_DIR")
+            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+    )
+    .join("../../tests/data/minilm_reference.json");
     let reference: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     let items = reference["items"].as_array().unwrap();

@@ -17,7 +17,11 @@ use drom_planner::{Backend, Decision, Embedded, OpenAiHttp, Planner, World};
 use drom_script::{DryRun, ScriptHost, SkillSignature};
 
 fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("../..")
+    Path::new(
+        &*std::env::var("CARGO_MANIFEST_DIR")
+            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+    )
+    .join("../..")
 }
 
 fn specs() -> Vec<SkillSpec> {

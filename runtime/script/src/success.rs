@@ -303,7 +303,11 @@ mod tests {
     /// The bundled checks of skills that start holding something, when the hand is empty.
     #[test]
     fn a_place_that_starts_with_an_empty_hand_is_a_failed_grasp() {
-        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../../skills");
+        let root = std::path::Path::new(
+            &*std::env::var("CARGO_MANIFEST_DIR")
+                .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+        )
+        .join("../../skills");
         for skill in ["stack_cube", "place_in_drawer"] {
             let check = SuccessCheck::load(&root.join(skill).join("success.rhai")).unwrap();
             let args = BTreeMap::from([

@@ -8,7 +8,13 @@ use drom_core::robot::RobotSpec;
 use drom_host::plugin::SearchPath;
 
 pub fn root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..")
+    // Cargo's path at run time: a target dir shared by several checkouts reuses unchanged
+    // test binaries, whose compile-time path names the checkout that built them.
+    PathBuf::from(
+        &*std::env::var("CARGO_MANIFEST_DIR")
+            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
+    )
+    .join("../..")
 }
 
 /// `cargo test` does not build cdylibs; build (or find fresh) the plugin once.
