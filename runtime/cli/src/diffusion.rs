@@ -14,6 +14,7 @@ use drom_core::{DEFAULT_HORIZON, ObjectPose, Pose, Waypoint};
 use drom_dataset::{BuildOptions, Cache, Manifest, build_with, drom_home, read_dataset};
 use drom_diffusion::checkpoint::{self, CHECKPOINT_FORMAT, CheckpointManifest};
 use drom_diffusion::eval::{CaseResult, SkillReport, evaluate_case, summarize};
+use drom_diffusion::normalize::Normalizer;
 use drom_diffusion::{
     Config, DiffusionModel, EpochRecord, RankLimits, SkillConditioning, TrainObserver,
     TrainOptions, TrainingSet, rank, train,
@@ -91,6 +92,35 @@ pub struct TrainArgs {
     /// Peak learning rate (overrides the config or the resumed run's).
     #[arg(long, value_parser = parse_learning_rate)]
     learning_rate: Option<f64>,
+}
+
+/// Where `fitted` (the current datasets' bounds) reaches past `given` (a checkpoint's) by
+/// more than 5% of the checkpoint's span, as `what low..high (checkpoint low..high)`.
+fn normalisation_overflow(given: &Normalizer, fitted: &Normalizer) -> Vec<String> {
+    let mut beyond = Vec::new();
+    let mut check = |what: String, (low, high): (f32, f32), (data_low, data_high): (f32, f32)| {
+        let margin = 0.05 * (high - low).max(1e-6);
+        if data_low < low - margin || data_high > high + margin {
+            beyond.push(format!(
+                "{what} {data_low:.3}..{data_high:.3} (checkpoint {low:.3}..{high:.3})"
+            ));
+        }
+    };
+    for (d, axis) in ["x", "y", "z"].iter().enumerate() {
+        check(
+            format!("object {axis}"),
+            (given.object_low[d], given.object_high[d]),
+            (fitted.object_low[d], fitted.object_high[d]),
+        );
+    }
+    for d in 0..given.dim().min(fitted.dim()) {
+        check(
+            format!("waypoint component {d}"),
+            (given.waypoint_low[d], given.waypoint_high[d]),
+            (fitted.waypoint_low[d], fitted.waypoint_high[d]),
+        );
+    }
+    beyond
 }
 
 /// A learning rate: a finite number above zero.
@@ -384,6 +414,22 @@ pub fn run_training(
                 previous.config.model.horizon,
                 dataset.n_objects,
                 dataset.horizon
+            );
+        }
+        let fitted = Normalizer::fit(
+            &dataset.trajectories,
+            previous.normalizer.dim(),
+            &dataset.context,
+            &dataset.context_mask,
+        );
+        let beyond = normalisation_overflow(&previous.normalizer, &fitted);
+        if !beyond.is_empty() {
+            eprintln!(
+                "warning: the datasets reach past {}'s normalisation, so the network sees \
+                 inputs beyond those it was trained on: {} (train anew without --init-from \
+                 for a normalisation that covers them)",
+                from.display(),
+                beyond.join("; ")
             );
         }
         init = Some((model, previous.normalizer));
@@ -956,4 +1002,28 @@ pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<Exi
         );
     }
     Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn normalizer(object_x_high: f32) -> Normalizer {
+        Normalizer {
+            waypoint_low: vec![0.0, -0.5, 0.0],
+            waypoint_high: vec![1.0, 0.5, 0.8],
+            object_low: [0.30, -0.12, 0.0],
+            object_high: [object_x_high, 0.52, 0.16],
+        }
+    }
+
+    #[test]
+    fn data_past_a_checkpoints_normalisation_is_named_and_data_inside_is_not() {
+        let checkpoint = normalizer(0.70);
+        assert!(normalisation_overflow(&checkpoint, &normalizer(0.70)).is_empty());
+        // Within 5% of the span (0.40 m): not worth a warning.
+        assert!(normalisation_overflow(&checkpoint, &normalizer(0.71)).is_empty());
+        let beyond = normalisation_overflow(&checkpoint, &normalizer(0.76));
+        assert_eq!(beyond, ["object x 0.300..0.760 (checkpoint 0.300..0.700)"]);
+    }
 }
