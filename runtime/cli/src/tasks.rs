@@ -1611,21 +1611,20 @@ mod tests {
     #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
     use super::*;
 
-    fn table() -> SceneFile {
-        let path = std::path::Path::new(
+    fn root() -> std::path::PathBuf {
+        std::path::Path::new(
             &*std::env::var("CARGO_MANIFEST_DIR")
                 .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
         )
-        .join("../../scenes/table.yaml");
-        load_scene(&path).unwrap()
+        .join("../..")
+    }
+
+    fn table() -> SceneFile {
+        load_scene(&root().join("scenes/table.yaml")).unwrap()
     }
 
     fn lab_world() -> World {
-        let root = std::path::Path::new(
-            &*std::env::var("CARGO_MANIFEST_DIR")
-                .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
-        )
-        .join("../..");
+        let root = root();
         let robots = drom_core::robot::load_robots(&root.join("robots"));
         let skills = drom_core::skill::load_skills(&root.join("skills"), &robots);
         let specs: Vec<_> = skills.skills.iter().map(|s| s.spec.clone()).collect();

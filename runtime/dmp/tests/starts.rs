@@ -10,12 +10,16 @@ use drom_core::skill::{Skill, load_skills};
 use drom_dmp::{AugmentOptions, augment_skill};
 use nalgebra::{UnitQuaternion, Vector3};
 
-fn skills() -> Vec<Skill> {
-    let root = PathBuf::from(
+fn root() -> PathBuf {
+    PathBuf::from(
         &*std::env::var("CARGO_MANIFEST_DIR")
             .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
     )
-    .join("../..");
+    .join("../..")
+}
+
+fn skills() -> Vec<Skill> {
+    let root = root();
     let robots = load_robots(&root.join("robots"));
     let set = load_skills(&root.join("skills"), &robots);
     assert!(set.errors.is_empty(), "{:?}", set.errors);
@@ -24,11 +28,7 @@ fn skills() -> Vec<Skill> {
 
 #[test]
 fn every_augmented_start_lies_in_the_declared_start_distribution() {
-    let root = PathBuf::from(
-        &*std::env::var("CARGO_MANIFEST_DIR")
-            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
-    )
-    .join("../..");
+    let root = root();
     let robots = load_robots(&root.join("robots"));
     for mut skill in skills() {
         skill.spec.augmentation.count = 24;
