@@ -179,6 +179,16 @@ fn into_shelf() -> UnitQuaternion<f64> {
     from_axes([-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
 }
 
+/// `point` moved `distance_m` along `into_handle(GRASP_TILT_DEG)`'s approach axis.
+fn along_handle_approach(point: [f64; 3], distance_m: f64) -> [f64; 3] {
+    let tilt = GRASP_TILT_DEG.to_radians();
+    [
+        point[0] - distance_m * tilt.cos(),
+        point[1],
+        point[2] - distance_m * tilt.sin(),
+    ]
+}
+
 fn yawed(yaw_deg: f64, q: UnitQuaternion<f64>) -> UnitQuaternion<f64> {
     UnitQuaternion::from_euler_angles(0.0, 0.0, yaw_deg.to_radians()) * q
 }
@@ -211,6 +221,12 @@ const FANUC_HOME: [f64; 3] = [0.45, 0.10, 0.65];
 /// shut. Less tilt runs joint 6 onto its stop as the drawer comes out; 60° puts the finger
 /// on the panel's side onto the panel (robots/panda/README.md).
 const GRASP_TILT_DEG: f64 = 55.0;
+/// Where the TCP closes on the handle, in the drawer's frame.
+const HANDLE_GRASP: [f64; 3] = [0.005, 0.0, 0.0];
+/// grab_handle's last stretch runs along the tilted hand's own axis, so the bar enters
+/// the fingers head-on with 1.5 cm to spare on both sides. Coming in level swept it
+/// diagonally past the far fingertip, within 6 mm of it at the demonstrated grasp.
+const HANDLE_APPROACH_M: f64 = 0.10;
 const PUSH_TILT_DEG: f64 = 70.0;
 /// Where close_drawer's fingertips come down in front of the open drawer's panel.
 const PANEL_PUSH_START_M: f64 = 0.235;
@@ -264,7 +280,10 @@ pub fn all() -> Vec<Recipe> {
                     objects: vec![("drawer", drawer)],
                     start: Start::Base(pose(PANDA_HOME, down(0.0))),
                     initial_gripper: AROUND_HANDLE,
-                    keys: vec![key([0.12, 0.0, 0.0], into_handle(GRASP_TILT_DEG), 2.2, 0.25).via().arc(0.1), key([0.005, 0.0, 0.0], into_handle(GRASP_TILT_DEG), 1.0, 0.6).grip(CLOSED)],
+                    keys: vec![
+                        key(along_handle_approach(HANDLE_GRASP, -HANDLE_APPROACH_M), into_handle(GRASP_TILT_DEG), 2.2, 0.1).arc(0.1),
+                        key(HANDLE_GRASP, into_handle(GRASP_TILT_DEG), 1.0, 0.6).grip(CLOSED),
+                    ],
                     ranges: vec![("drawer", Range { x, y, z: [0.08, 0.16], yaw_deg: yaw, symmetry_deg: None })],
                 })
                 .collect(),
@@ -274,7 +293,7 @@ pub fn all() -> Vec<Recipe> {
             demos: vec![DemoRecipe {
                 note: "handle held; drawer pulled straight out 22 cm, handle released, hand withdrawn",
                 objects: vec![("drawer", object(dx, dy, dz, dyaw))],
-                start: Start::Anchor(pose([0.005, 0.0, 0.0], into_handle(GRASP_TILT_DEG))),
+                start: Start::Anchor(pose(HANDLE_GRASP, into_handle(GRASP_TILT_DEG))),
                 initial_gripper: CLOSED,
                 // The hand lags the pull by 1-2 cm against the drawer's damping, so the demo
                 // overshoots the 20 cm the later skills need.

@@ -2,7 +2,6 @@
 note: "drawer in front of the robot"
 objects:
   drawer: {x: 0.700, y: 0.000, z: 0.120, yaw_deg: 180.0}
-via_s: [2.870]
 ranges:
   drawer:
     x: [0.64, 0.76]

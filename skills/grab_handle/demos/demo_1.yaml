@@ -2,7 +2,6 @@
 note: "drawer to the robot's left, turned 90°"
 objects:
   drawer: {x: 0.380, y: 0.460, z: 0.120, yaw_deg: -90.0}
-via_s: [2.643]
 ranges:
   drawer:
     x: [0.3, 0.46]
