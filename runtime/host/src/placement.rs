@@ -5,7 +5,7 @@
 //! planned with the anchor object moved by the spot's offset from the demonstrated one:
 //! trajectories move with their anchor, so the release moves by that offset. A spot is
 //! used only where the moved anchor stays inside the anchor's augmentation range, where
-//! the model was trained.
+//! the model was trained, or within 10% of its span past it, where it is evaluated.
 
 use drom_core::skill::{Frame, PlacementSettings, Skill};
 use drom_core::{ObjectPose, Scene, SceneObject};
@@ -13,6 +13,10 @@ use nalgebra::{Point3, Vector3};
 
 /// Objects this close to the hand are what it holds (or is letting go of), not in the way.
 const AT_THE_HAND_M: f64 = 0.08;
+/// A moved anchor may lie this fraction of its range's span past either end: `drom eval
+/// sim --expand 0.2` measures the model there (it widens each end by 10%), and a drawer
+/// near the edge of its range otherwise had no spot left for a third cube.
+const RANGE_MARGIN: f64 = 0.1;
 
 /// The spot a call lets go at.
 #[derive(Debug, Clone, PartialEq)]
@@ -88,11 +92,13 @@ pub fn choose_spot(
         if index > 0
             && let Some(range) = range
         {
-            let inside =
-                |value: f64, [low, high]: [f64; 2]| (low - 1e-9..=high + 1e-9).contains(&value);
+            let inside = |value: f64, [low, high]: [f64; 2]| {
+                let margin = RANGE_MARGIN * (high - low) + 1e-9;
+                (low - margin..=high + margin).contains(&value)
+            };
             if !inside(moved.position[0], range.x) || !inside(moved.position[1], range.y) {
                 passed_over.push(format!(
-                    "{label}: the `{}` would be planned at ({:.3}, {:.3}), outside its trained range",
+                    "{label}: the `{}` would be planned at ({:.3}, {:.3}), outside its trained range and the model's evaluated margin",
                     anchor.id.0, moved.position[0], moved.position[1]
                 ));
                 continue;
@@ -228,6 +234,29 @@ mod tests {
         assert!(why.contains("`blue` is there"), "{why}");
         assert!(why.contains("outside its trained range"), "{why}");
         assert!(why.contains("`green` is there"), "{why}");
+    }
+
+    #[test]
+    fn a_spot_just_past_the_trained_range_is_used() {
+        let skill = placing_skill();
+        // Deeper by 6.5 cm puts the drawer at x 0.69: 1 cm past 0.68, within 10% of the
+        // range's 12 cm span.
+        let drawer = object("drawer", "drawer", [0.625, 0.0, 0.12], 180.0);
+        let scene = Scene {
+            objects: vec![
+                drawer.clone(),
+                object("blue", "cube", [0.555, 0.0, 0.06], 0.0),
+            ],
+        };
+        let spot = choose_spot(&skill, &drawer, &scene, [0.35, 0.0, 0.18])
+            .unwrap()
+            .unwrap();
+        assert_eq!(spot.number, 2, "{}", spot.note);
+        assert!(
+            (spot.anchor.position[0] - 0.69).abs() < 1e-9,
+            "{:?}",
+            spot.anchor
+        );
     }
 
     #[test]
