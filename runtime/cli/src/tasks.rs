@@ -1295,10 +1295,12 @@ fn runnable_step(classified: &Classified, world: &World) -> Option<PlanStep> {
 
 /// How far `open_drawer` pulls the drawer towards the robot (its demos pull 0.22 m).
 const DRAWER_OPEN_TRAVEL_M: f64 = 0.22;
-/// Cube centres stay this far towards the robot from the open drawer's handle: the front
-/// panel sweeps the table 5 cm behind it, and a hand gripping a cube spans ±10 cm at the
-/// handle's height.
-const DRAWER_CLEARANCE_M: f64 = 0.08;
+/// Cube centres stay this far towards the robot from the open drawer's handle: a hand
+/// gripping a cube reaches 10.4 cm from it at the handle's height (the palm's 20 × 6 cm
+/// turned any way), the bar is 1 cm thick, and 1.5 cm is left for the model's error. At
+/// 8 cm the palm's corner met the open handle when the cube stood at the limit turned
+/// about 50° (2 of 30 requests: the cube pushed 5 cm away).
+const DRAWER_CLEARANCE_M: f64 = 0.13;
 /// Cubes no plan names wait in a row on the robot's left, beyond every skill's range.
 const PARKING_Y_M: f64 = 0.45;
 /// Neighbouring cubes at least this far apart leave room for the open fingers (8 cm).
@@ -1671,9 +1673,9 @@ mod tests {
             assert_eq!(placed.len(), 3);
             for cube in &placed {
                 let [x, y, _] = cube.pose.position;
-                // The drawer's handle comes to x 0.48 when open; 8 cm clearance.
+                // The drawer's handle comes to x 0.48 when open; 13 cm clearance.
                 assert!(
-                    (0.30..=0.40 + 1e-9).contains(&x) && (-0.10..=0.10).contains(&y),
+                    (0.30..=0.35 + 1e-9).contains(&x) && (-0.10..=0.10).contains(&y),
                     "{x} {y}"
                 );
             }
@@ -1705,7 +1707,7 @@ mod tests {
                 .iter_mut()
                 .filter(|o| o.kind == "drawer")
             {
-                object.pose.position = [0.68, 0.10, 0.12];
+                object.pose.position = [0.76, 0.10, 0.12];
                 object.pose.yaw_rad = 160f64.to_radians();
             }
             if place_cubes(&mut scene, [0.30, 0.50], [-0.10, 0.10], seed, &named, true).is_err() {
@@ -1717,7 +1719,7 @@ mod tests {
                 let p = scene.scene.find(id).unwrap().pose.position;
                 let (dx, dy) = (p[0] - drawer.position[0], p[1] - drawer.position[1]);
                 let ahead = dx * drawer.yaw_rad.cos() + dy * drawer.yaw_rad.sin();
-                assert!(ahead >= 0.28 - 1e-9, "{id} only {ahead:.3} m in front");
+                assert!(ahead >= 0.35 - 1e-9, "{id} only {ahead:.3} m in front");
             }
         }
         assert!(
