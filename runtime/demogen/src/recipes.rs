@@ -179,14 +179,9 @@ fn into_shelf() -> UnitQuaternion<f64> {
     from_axes([-1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, 1.0, 0.0])
 }
 
-/// `point` moved `distance_m` along `into_handle(GRASP_TILT_DEG)`'s approach axis.
-fn along_handle_approach(point: [f64; 3], distance_m: f64) -> [f64; 3] {
-    let tilt = GRASP_TILT_DEG.to_radians();
-    [
-        point[0] - distance_m * tilt.cos(),
-        point[1],
-        point[2] - distance_m * tilt.sin(),
-    ]
+/// `point` moved `distance_m` along the approach axis (tool z) of a hand turned `orientation`.
+fn along_approach(point: [f64; 3], orientation: UnitQuaternion<f64>, distance_m: f64) -> [f64; 3] {
+    (Vector3::from(point) + orientation * Vector3::z() * distance_m).into()
 }
 
 fn yawed(yaw_deg: f64, q: UnitQuaternion<f64>) -> UnitQuaternion<f64> {
@@ -281,7 +276,7 @@ pub fn all() -> Vec<Recipe> {
                     start: Start::Base(pose(PANDA_HOME, down(0.0))),
                     initial_gripper: AROUND_HANDLE,
                     keys: vec![
-                        key(along_handle_approach(HANDLE_GRASP, -HANDLE_APPROACH_M), into_handle(GRASP_TILT_DEG), 2.2, 0.1).arc(0.1),
+                        key(along_approach(HANDLE_GRASP, into_handle(GRASP_TILT_DEG), -HANDLE_APPROACH_M), into_handle(GRASP_TILT_DEG), 2.2, 0.1).arc(0.1),
                         key(HANDLE_GRASP, into_handle(GRASP_TILT_DEG), 1.0, 0.6).grip(CLOSED),
                     ],
                     ranges: vec![("drawer", Range { x, y, z: [0.08, 0.16], yaw_deg: yaw, symmetry_deg: None })],
