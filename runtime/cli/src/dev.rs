@@ -608,6 +608,7 @@ impl Session {
                     replay,
                     init_from: Some(model.clone()),
                     learning_rate,
+                    keep_known: true,
                 };
                 let result = crate::diffusion::run_training(
                     &generation.loaded,

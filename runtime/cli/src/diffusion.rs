@@ -16,8 +16,8 @@ use drom_diffusion::checkpoint::{self, CHECKPOINT_FORMAT, CheckpointManifest};
 use drom_diffusion::eval::{CaseResult, SkillReport, evaluate_case, summarize};
 use drom_diffusion::normalize::Normalizer;
 use drom_diffusion::{
-    Config, DiffusionModel, EpochRecord, RankLimits, SkillConditioning, TrainObserver,
-    TrainOptions, TrainingSet, rank, train,
+    Config, DiffusionModel, EpochRecord, Keep, RankLimits, SkillConditioning, SkillMeta,
+    TrainObserver, TrainOptions, TrainingSet, rank, train,
 };
 use drom_language::{Encoder, default_model_dir, embed_utterances};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -92,6 +92,11 @@ pub struct TrainArgs {
     /// Peak learning rate (overrides the config or the resumed run's).
     #[arg(long, value_parser = parse_learning_rate)]
     learning_rate: Option<f64>,
+    /// With `--init-from`: every skill learns from its data again. By default the skills
+    /// unchanged since that checkpoint keep what it does (only new or changed skills learn
+    /// from their data), so a fine-tune for one new skill does not move the others.
+    #[arg(long, requires = "init_from")]
+    relearn_all: bool,
 }
 
 /// Where `fitted` (the current datasets' bounds) reaches past `given` (a checkpoint's) by
@@ -121,6 +126,51 @@ fn normalisation_overflow(given: &Normalizer, fitted: &Normalizer) -> Vec<String
         );
     }
     beyond
+}
+
+/// Which of `set`'s skills keep what the checkpoint at `from` (trained on `known`) does:
+/// those it has with the same folder hash. `None` when it knows all of them (a plain
+/// fine-tune) or none.
+fn keep_known_skills(set: &TrainingSet, known: &[SkillMeta], from: &Path) -> Option<Keep> {
+    let kept: Vec<bool> = set
+        .skills
+        .iter()
+        .map(|s| {
+            known
+                .iter()
+                .any(|k| k.id == s.id && k.folder_hash == s.folder_hash)
+        })
+        .collect();
+    let fresh: Vec<&str> = set
+        .skills
+        .iter()
+        .zip(&kept)
+        .filter(|(_, kept)| !**kept)
+        .map(|(s, _)| s.id.as_str())
+        .collect();
+    if fresh.is_empty() || fresh.len() == kept.len() {
+        return None;
+    }
+    let keep = Keep {
+        kept,
+        fresh_share: FRESH_SHARE,
+    };
+    let neighbours: Vec<&str> = set
+        .skills
+        .iter()
+        .zip(keep.taught(set).iter().zip(&keep.kept))
+        .filter(|(_, (taught, kept))| **taught && **kept)
+        .map(|(s, _)| s.id.as_str())
+        .collect();
+    eprintln!(
+        "keeping the {} skill(s) {} already knows; learning from their data: {}, beside the \
+         nearest phrased {} (--relearn-all retrains every skill)",
+        keep.kept.len() - fresh.len(),
+        from.display(),
+        fresh.join(", "),
+        neighbours.join(", ")
+    );
+    Some(keep)
 }
 
 /// A learning rate: a finite number above zero.
@@ -254,7 +304,14 @@ pub struct TrainJob {
     pub replay: bool,
     pub init_from: Option<PathBuf>,
     pub learning_rate: Option<f64>,
+    /// With `init_from`: skills unchanged since that checkpoint keep its behaviour.
+    pub keep_known: bool,
 }
+
+/// The least share of a fine-tune's items drawn from the skills it teaches (and their
+/// nearest kept skills) while it keeps the others: one new skill is about 6% of eighteen
+/// skills' data, too little to learn in a ten-minute budget.
+const FRESH_SHARE: f64 = 0.4;
 
 pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let loaded = load(cli)?;
@@ -273,6 +330,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         replay: !args.no_replay,
         init_from: args.init_from.clone(),
         learning_rate: args.learning_rate,
+        keep_known: !args.relearn_all,
     };
     let bar = if cli.json {
         ProgressBar::hidden()
@@ -401,6 +459,7 @@ pub fn run_training(
     let manifest = read_manifest(&cache.manifest_path())?;
 
     let mut init = None;
+    let mut known = None;
     let (mut config, resume) = if let Some(from) = &job.init_from {
         let (model, previous) = checkpoint::load(from, &device)
             .with_context(|| format!("cannot start from {}", from.display()))?;
@@ -432,6 +491,7 @@ pub fn run_training(
                 beyond.join("; ")
             );
         }
+        known = Some(previous.skills.clone());
         init = Some((model, previous.normalizer));
         (previous.config, None)
     } else if job.resume {
@@ -462,12 +522,17 @@ pub fn run_training(
     let conditioning = skill_conditioning(&loaded.skills.skills)?;
     let (init, normalizer) = init.unzip();
     let set = TrainingSet::with_normalizer(&dataset, &manifest, conditioning, normalizer)?;
+    let keep = match (&known, &job.init_from) {
+        (Some(known), Some(from)) if job.keep_known => keep_known_skills(&set, known, from),
+        _ => None,
+    };
 
     let options = TrainOptions {
         device,
         time_budget: job.time_budget,
         resume,
         init,
+        keep,
     };
     let outcome = train(&set, &config, options, observer)?;
     let last = outcome

@@ -412,6 +412,44 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
         );
     }
 
+    // A fine-tune after a skill is added keeps the two the checkpoint knows and teaches
+    // the new one; `--relearn-all` retrains all three.
+    let added = skills.join("lift_cube");
+    copy_dir(&skills.join("pick_cube"), &added);
+    let yaml = std::fs::read_to_string(added.join("skill.yaml")).unwrap();
+    std::fs::write(
+        added.join("skill.yaml"),
+        yaml.replace("id: pick_cube", "id: lift_cube"),
+    )
+    .unwrap();
+    let fine_tune = |extra: &[&str]| {
+        let model = home.path().join("models/diffusion/default");
+        let tuned = home.path().join("models/diffusion/tuned");
+        let mut args = vec![
+            "train",
+            "--init-from",
+            model.to_str().unwrap(),
+            "--model",
+            tuned.to_str().unwrap(),
+            "--epochs",
+            "1",
+            "--no-replay",
+        ];
+        args.extend_from_slice(extra);
+        let out = drom(home.path(), &skills, &args);
+        assert!(out.status.success(), "{}", text(&out.stderr));
+        text(&out.stderr)
+    };
+    let stderr = fine_tune(&[]);
+    assert!(
+        stderr.contains("keeping the 2 skill(s)")
+            && stderr.contains("learning from their data: lift_cube"),
+        "{stderr}"
+    );
+    let stderr = fine_tune(&["--relearn-all"]);
+    assert!(!stderr.contains("keeping"), "{stderr}");
+    std::fs::remove_dir_all(&added).unwrap();
+
     // Removing a skill the model was trained on makes the checkpoint unusable, clearly.
     std::fs::remove_dir_all(skills.join("button")).unwrap();
     let refused = drom(

@@ -111,6 +111,24 @@ impl TrainingSet {
         TrainingSet::build(dataset, sources, conditioning, skill_set_hash, None)
     }
 
+    /// [`TrainingSet::from_parts`] normalised by `normalizer` (a checkpoint's, to
+    /// fine-tune it) instead of one fitted to `dataset`.
+    pub fn from_parts_normalized(
+        dataset: &Dataset,
+        sources: Vec<SkillSource>,
+        conditioning: Vec<SkillConditioning>,
+        skill_set_hash: String,
+        normalizer: Normalizer,
+    ) -> Result<TrainingSet, DiffusionError> {
+        TrainingSet::build(
+            dataset,
+            sources,
+            conditioning,
+            skill_set_hash,
+            Some(normalizer),
+        )
+    }
+
     fn build(
         dataset: &Dataset,
         sources: Vec<SkillSource>,

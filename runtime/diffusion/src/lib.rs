@@ -29,6 +29,6 @@ pub use rank::{Candidate, RankLimits, Ranked, Rejection, rank};
 pub use sample::{DiffusionModel, SampleOptions};
 pub use schedule::NoiseSchedule;
 pub use train::{
-    EpochRecord, StopReason, TrainBatch, TrainObserver, TrainOptions, TrainOutcome,
+    EpochRecord, Keep, StopReason, TrainBatch, TrainObserver, TrainOptions, TrainOutcome,
     loss_and_gradients, train,
 };

@@ -1,5 +1,6 @@
-//! DDPM training with ε-prediction: Adam, warm-up + cosine (or constant) learning rate,
-//! a validation split with early stopping, and a NaN guard that refuses to checkpoint.
+//! DDPM training with ε- or v-prediction: Adam, warm-up + cosine (or constant) learning rate,
+//! a validation split with early stopping, a NaN guard that refuses to checkpoint, and
+//! fine-tunes that keep what the starting weights do for known skills ([`Keep`]).
 
 use std::time::{Duration, Instant};
 
@@ -57,7 +58,35 @@ pub struct TrainOptions {
     /// Weights to start from with a fresh optimiser and history (fine-tuning); ignored
     /// when resuming.
     pub init: Option<TemporalUnet>,
+    /// With `init`: skills whose behaviour the fine-tune keeps.
+    pub keep: Option<Keep>,
 }
+
+/// A fine-tune that leaves the skills the starting weights already know as they are.
+///
+/// Plain replay (every skill learning from its data again) lets a fresh optimiser at the
+/// peak rate random-walk the shared weights along noisy per-sample gradients, and the
+/// known skills' goals move. Instead a kept skill's target is the starting model's own
+/// prediction on the same noisy input (distillation, as in learning without forgetting):
+/// its gradient is zero until the weights drift, and pulls them back when they do. The
+/// other skills (new, or changed since) learn from their data.
+#[derive(Clone, Debug)]
+pub struct Keep {
+    /// Per skill of the training set, in context order: true where the starting model's
+    /// prediction is the target.
+    pub kept: Vec<bool>,
+    /// The least share of each epoch's items from the skills not kept and their nearest
+    /// kept skills ([`CONTRAST_NEIGHBOURS`] each, by phrasing); their items are repeated to
+    /// reach it, so one new skill among many is learned in a short budget.
+    pub fresh_share: f64,
+}
+
+/// Kept skills repeated alongside each fresh one: those whose phrasings are nearest its
+/// own. The denoiser is a smooth function of the language embedding, so teaching a new
+/// skill moves what it does for similar phrasings too; taught alone at a quarter of each
+/// batch, "raise the cube high" moved pick_cube's goals by 7 cm. Its neighbours at the
+/// same weight make the fine-tune learn the difference.
+pub const CONTRAST_NEIGHBOURS: usize = 2;
 
 /// Why training stopped.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -145,6 +174,56 @@ impl TrainBatch {
         batch
     }
 
+    /// Replaces the targets of the items at `rows` by `teacher`'s predictions.
+    fn distill(
+        &mut self,
+        rows: &[usize],
+        teacher: &TemporalUnet,
+        config: &Config,
+        device: &Device,
+    ) {
+        if rows.is_empty() {
+            return;
+        }
+        let part = self.select(rows);
+        let predicted = forward(teacher, &part, config, device)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap_or_default();
+        let per_item = self.target.len() / self.len.max(1);
+        for (slot, &row) in rows.iter().enumerate() {
+            let Some(prediction) = predicted.get(slot * per_item..(slot + 1) * per_item) else {
+                continue;
+            };
+            self.target[row * per_item..(row + 1) * per_item].copy_from_slice(prediction);
+        }
+    }
+
+    /// The items at `rows`, in that order.
+    fn select(&self, rows: &[usize]) -> TrainBatch {
+        let per_item = |v: &[f32]| v.len() / self.len.max(1);
+        let (traj, lang, objs) = (
+            per_item(&self.x_noisy),
+            per_item(&self.language),
+            per_item(&self.objects),
+        );
+        let slots = self.absent.len() / self.len.max(1);
+        fn gather<T: Copy>(v: &[T], rows: &[usize], width: usize) -> Vec<T> {
+            rows.iter()
+                .flat_map(|&r| v[r * width..(r + 1) * width].iter().copied())
+                .collect()
+        }
+        TrainBatch {
+            x_noisy: gather(&self.x_noisy, rows, traj),
+            target: gather(&self.target, rows, traj),
+            steps: rows.iter().map(|&r| self.steps[r]).collect(),
+            language: gather(&self.language, rows, lang),
+            objects: gather(&self.objects, rows, objs),
+            absent: gather(&self.absent, rows, slots),
+            len: rows.len(),
+        }
+    }
+
     /// The first `at` items and the rest.
     fn split(&self, at: usize) -> (TrainBatch, TrainBatch) {
         let per_item = |v: &[f32]| v.len() / self.len.max(1);
@@ -186,6 +265,25 @@ pub fn train(
     let n_val = n_val.min(set.n.saturating_sub(1));
     let (val_idx, train_idx) = order.split_at(n_val);
     let mut train_idx = train_idx.to_vec();
+    let teacher = match (&options.keep, &options.init, &options.resume) {
+        (Some(keep), Some(init), None) => {
+            if keep.kept.len() != set.skills.len() {
+                return Err(DiffusionError::Config(format!(
+                    "keep names {} skills, the data has {}",
+                    keep.kept.len(),
+                    set.skills.len()
+                )));
+            }
+            oversample_fresh(&mut train_idx, set, keep);
+            Some((init.clone(), keep.kept.clone()))
+        }
+        (Some(_), None, _) => {
+            return Err(DiffusionError::Config(
+                "keeping skills needs the weights they are kept from".into(),
+            ));
+        }
+        _ => None,
+    };
     // Validation uses fixed noise and steps so its loss is comparable across epochs.
     let val_batches: Vec<TrainBatch> = {
         let mut rng = ChaCha8Rng::seed_from_u64(train_cfg.seed ^ 0x7a11_da7e);
@@ -239,7 +337,13 @@ pub fn train(
         let mut loss_count = 0usize;
         let mut lr = train_cfg.learning_rate;
         for (batch_no, chunk) in train_idx.chunks(train_cfg.batch_size).enumerate() {
-            let host = TrainBatch::draw(set, chunk, &schedule, config, &mut rng);
+            let mut host = TrainBatch::draw(set, chunk, &schedule, config, &mut rng);
+            if let Some((teacher, kept)) = &teacher {
+                let rows: Vec<usize> = (0..chunk.len())
+                    .filter(|&r| kept[set.skill_index[chunk[r]] as usize])
+                    .collect();
+                host.distill(&rows, teacher, config, &options.device);
+            }
             let (value, grads) = loss_and_gradients(&model, &host, config, &device);
             if !value.is_finite() {
                 return Err(DiffusionError::NonFiniteLoss {
@@ -309,6 +413,68 @@ pub fn train(
         stop,
         parameters,
     })
+}
+
+/// Repeats the items of the skills not kept, and of their nearest kept skills, until
+/// they are `keep.fresh_share` of `train_idx`.
+fn oversample_fresh(train_idx: &mut Vec<usize>, set: &TrainingSet, keep: &Keep) {
+    let taught = taught_skills(set, &keep.kept);
+    let repeated: Vec<usize> = train_idx
+        .iter()
+        .copied()
+        .filter(|&i| taught[set.skill_index[i] as usize])
+        .collect();
+    let rest = train_idx.len() - repeated.len();
+    let share = keep.fresh_share.clamp(0.0, 0.95);
+    if repeated.is_empty() || rest == 0 || share <= 0.0 || keep.kept.iter().all(|k| *k) {
+        return;
+    }
+    let wanted = share / (1.0 - share) * rest as f64;
+    let copies = (wanted / repeated.len() as f64).ceil() as usize;
+    for _ in 1..copies {
+        train_idx.extend_from_slice(&repeated);
+    }
+}
+
+impl Keep {
+    /// Per skill of `set`: repeated to [`Keep::fresh_share`] (see [`taught_skills`]).
+    pub fn taught(&self, set: &TrainingSet) -> Vec<bool> {
+        taught_skills(set, &self.kept)
+    }
+}
+
+/// Per skill: not kept, or among the [`CONTRAST_NEIGHBOURS`] kept skills nearest one that
+/// is not (cosine of the mean of their phrasings' embeddings).
+fn taught_skills(set: &TrainingSet, kept: &[bool]) -> Vec<bool> {
+    let centroids: Vec<Vec<f32>> = set.conditioning.iter().map(language_centroid).collect();
+    let mut taught: Vec<bool> = kept.iter().map(|k| !k).collect();
+    for fresh in (0..kept.len()).filter(|&f| !kept[f]) {
+        let mut near: Vec<(f32, usize)> = (0..kept.len())
+            .filter(|&k| kept[k] && k < centroids.len() && fresh < centroids.len())
+            .map(|k| (dot(&centroids[fresh], &centroids[k]), k))
+            .collect();
+        near.sort_by(|a, b| b.0.total_cmp(&a.0));
+        for &(_, k) in near.iter().take(CONTRAST_NEIGHBOURS) {
+            taught[k] = true;
+        }
+    }
+    taught
+}
+
+/// The unit-length mean of a skill's description and utterance embeddings.
+fn language_centroid(cond: &crate::data::SkillConditioning) -> Vec<f32> {
+    let mut sum = cond.description.clone();
+    for u in &cond.utterances {
+        for (s, x) in sum.iter_mut().zip(u) {
+            *s += x;
+        }
+    }
+    let norm = dot(&sum, &sum).sqrt().max(1e-12);
+    sum.iter().map(|x| x / norm).collect()
+}
+
+fn dot(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 fn adam(cfg: &crate::config::TrainConfig) -> ModuleOptimizer {
@@ -418,10 +584,23 @@ fn weighted_loss(
     device: &Device,
     count: f32,
 ) -> Tensor<1> {
+    let (h, d) = (config.model.horizon, config.model.state_dim);
+    let predicted = forward(model, host, config, device);
+    let target = Tensor::<3>::from_data(
+        TensorData::new(host.target.clone(), [host.len, h, d]),
+        device,
+    );
+    let weight = loss_weight(h, d);
+    let w = Tensor::<3>::from_data(TensorData::new(weight, [1, h, d]), device);
+    let diff = predicted - target;
+    (diff.clone() * diff * w).sum().div_scalar(count)
+}
+
+/// The denoiser's output for `host`'s inputs.
+fn forward(model: &TemporalUnet, host: &TrainBatch, config: &Config, device: &Device) -> Tensor<3> {
     let m = &config.model;
     let (b, h, d, k) = (host.len, m.horizon, m.state_dim, m.max_objects);
     let x = Tensor::<3>::from_data(TensorData::new(host.x_noisy.clone(), [b, h, d]), device);
-    let target = Tensor::<3>::from_data(TensorData::new(host.target.clone(), [b, h, d]), device);
     let cond = Conditioning {
         language: Tensor::<2>::from_data(
             TensorData::new(host.language.clone(), [b, m.language_dim]),
@@ -437,11 +616,7 @@ fn weighted_loss(
         ),
     };
     let t = timestep_embedding(&host.steps, m.base_channels, device);
-    let predicted = model.forward(x, t, &cond);
-    let weight = loss_weight(h, d);
-    let w = Tensor::<3>::from_data(TensorData::new(weight, [1, h, d]), device);
-    let diff = predicted - target;
-    (diff.clone() * diff * w).sum().div_scalar(count)
+    model.forward(x, t, &cond)
 }
 
 fn scalar(t: &Tensor<1>) -> f32 {
@@ -560,6 +735,99 @@ mod tests {
             },
             skill_set_hash: String::new(),
         }
+    }
+
+    #[test]
+    fn a_fresh_skill_and_its_nearest_kept_skills_are_repeated_to_their_share() {
+        let config = Config::tiny();
+        let mut set = random_set(&config, 40);
+        // Skills 0..3 have 10 items each; 3 is new, 1 and 2 phrase nearest it.
+        set.skill_index = (0..40).map(|i| i / 10).collect();
+        let dim = config.model.language_dim;
+        let along = |weights: &[f32]| -> Vec<f32> {
+            (0..dim)
+                .map(|d| weights.get(d).copied().unwrap_or(0.0))
+                .collect()
+        };
+        set.conditioning = [
+            [1.0, 0.0, 0.0],
+            [0.2, 1.0, 0.0],
+            [0.0, 1.0, 0.3],
+            [0.0, 1.0, 0.1],
+        ]
+        .iter()
+        .enumerate()
+        .map(|(i, w)| SkillConditioning {
+            id: format!("s{i}"),
+            description: along(w),
+            utterances: vec![along(w)],
+        })
+        .collect();
+        let kept = vec![true, true, true, false];
+        assert_eq!(taught_skills(&set, &kept), vec![false, true, true, true]);
+
+        let keep = Keep {
+            kept,
+            fresh_share: 0.5,
+        };
+        let mut order: Vec<usize> = (0..40).collect();
+        oversample_fresh(&mut order, &set, &keep);
+        let count = |skill: usize| order.iter().filter(|&&i| i / 10 == skill).count();
+        assert_eq!((count(0), count(1), count(2), count(3)), (10, 10, 10, 10));
+        keep_share(&set, 0.8, &[10, 20, 20, 20]);
+
+        // Nothing is repeated when every skill is kept.
+        let mut order: Vec<usize> = (0..40).collect();
+        let all = Keep {
+            kept: vec![true; 4],
+            fresh_share: 0.5,
+        };
+        oversample_fresh(&mut order, &set, &all);
+        assert_eq!(order.len(), 40);
+    }
+
+    fn keep_share(set: &TrainingSet, share: f64, expected: &[usize]) {
+        let keep = Keep {
+            kept: vec![true, true, true, false],
+            fresh_share: share,
+        };
+        let mut order: Vec<usize> = (0..40).collect();
+        oversample_fresh(&mut order, set, &keep);
+        let counts: Vec<usize> = (0..4)
+            .map(|skill| order.iter().filter(|&&i| i / 10 == skill).count())
+            .collect();
+        assert_eq!(counts, expected);
+    }
+
+    #[test]
+    fn distilled_rows_take_the_teachers_prediction_and_the_others_keep_their_data() {
+        let config = Config::tiny();
+        let device = Device::flex();
+        device.seed(4);
+        let teacher = TemporalUnet::new(&config.model, &device);
+        let set = random_set(&config, 3);
+        let schedule = NoiseSchedule::new(&config.diffusion);
+        let mut rng = ChaCha8Rng::seed_from_u64(8);
+        let drawn = TrainBatch::draw(&set, &[0, 1, 2], &schedule, &config, &mut rng);
+        let mut batch = drawn.select(&[0, 1, 2]);
+        batch.distill(&[0, 2], &teacher, &config, &device);
+        let predicted = forward(&teacher, &drawn, &config, &device)
+            .into_data()
+            .try_to_vec::<f32>()
+            .unwrap();
+        let per_item = batch.target.len() / 3;
+        let row = |v: &[f32], r: usize| v[r * per_item..(r + 1) * per_item].to_vec();
+        for r in [0, 2] {
+            let (got, want) = (row(&batch.target, r), row(&predicted, r));
+            let gap = got
+                .iter()
+                .zip(&want)
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f32::max);
+            assert!(gap < 1e-5, "row {r} is {gap} from the teacher's prediction");
+        }
+        assert_eq!(row(&batch.target, 1), row(&drawn.target, 1));
+        assert_ne!(row(&batch.target, 0), row(&drawn.target, 0));
     }
 
     #[test]

@@ -7,17 +7,23 @@ use drom_core::robot::Aabb;
 use drom_core::{ObjectPose, Waypoint};
 use drom_dataset::Dataset;
 use drom_diffusion::checkpoint::{self, CheckpointManifest};
+use drom_diffusion::normalize::Normalizer;
 use drom_diffusion::train::Quiet;
 use drom_diffusion::{
-    Conditioning, Config, DiffusionError, DiffusionModel, LrSchedule, NoiseSchedule, RankLimits,
-    Rejection, ScheduleKind, SkillConditioning, SkillSource, TemporalUnet, TrainOptions,
-    TrainingSet, rank, train,
+    Conditioning, Config, DiffusionError, DiffusionModel, Keep, LrSchedule, NoiseSchedule,
+    RankLimits, Rejection, ScheduleKind, SkillConditioning, SkillSource, TemporalUnet,
+    TrainOptions, TrainingSet, rank, train,
 };
 
 const H: usize = 16;
 
 /// Straight reaches from a start to 5 cm above an object, gripper closing halfway.
 fn synthetic_dataset(n: usize) -> Dataset {
+    synthetic_dataset_hovering(n, 0.05)
+}
+
+/// [`synthetic_dataset`] with the second skill's goal `hover_m` above the first's.
+fn synthetic_dataset_hovering(n: usize, hover_m: f32) -> Dataset {
     let mut trajectories = Vec::new();
     let mut context = Vec::new();
     let mut context_mask = Vec::new();
@@ -26,7 +32,11 @@ fn synthetic_dataset(n: usize) -> Dataset {
         let skill = i % 2;
         let object = [0.4 + 0.05 * i as f32, -0.1 + 0.07 * i as f32, 0.02];
         let start = [0.3, 0.0, 0.4];
-        let goal = [object[0], object[1], object[2] + 0.05 + 0.05 * skill as f32];
+        let goal = [
+            object[0],
+            object[1],
+            object[2] + 0.05 + hover_m * skill as f32,
+        ];
         for k in 0..H {
             let s = k as f32 / (H - 1) as f32;
             for d in 0..3 {
@@ -59,6 +69,11 @@ fn embedding(seed: u32) -> Vec<f32> {
 }
 
 fn training_set(n: usize) -> TrainingSet {
+    training_set_of(&synthetic_dataset(n), None)
+}
+
+/// The two skills' training set on `dataset`, normalised by `normalizer` when given.
+fn training_set_of(dataset: &Dataset, normalizer: Option<Normalizer>) -> TrainingSet {
     let sources = vec![
         SkillSource {
             id: "reach".into(),
@@ -83,7 +98,13 @@ fn training_set(n: usize) -> TrainingSet {
             utterances: vec![embedding(4)],
         },
     ];
-    TrainingSet::from_parts(&synthetic_dataset(n), sources, conditioning, "hash".into()).unwrap()
+    match normalizer {
+        Some(n) => {
+            TrainingSet::from_parts_normalized(dataset, sources, conditioning, "hash".into(), n)
+        }
+        None => TrainingSet::from_parts(dataset, sources, conditioning, "hash".into()),
+    }
+    .unwrap()
 }
 
 fn device() -> Device {
@@ -194,6 +215,7 @@ fn training_overfits_four_trajectories() {
         time_budget: None,
         resume: None,
         init: None,
+        keep: None,
     };
     let outcome = train(&set, &config, options, &mut Quiet).unwrap();
     let losses: Vec<f64> = outcome.history.iter().map(|r| r.train_loss).collect();
@@ -355,6 +377,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         time_budget: None,
         resume: None,
         init: None,
+        keep: None,
     };
     let outcome = train(&set, &config, options, &mut Quiet).unwrap();
     let dir = tempfile::tempdir().unwrap();
@@ -393,6 +416,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         time_budget: None,
         resume: Some(state),
         init: None,
+        keep: None,
     };
     let resumed = train(&set, &config, options, &mut Quiet).unwrap();
     let epochs: Vec<usize> = resumed.history.iter().map(|r| r.epoch).collect();
@@ -414,6 +438,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         time_budget: None,
         resume: None,
         init: Some(weights),
+        keep: None,
     };
     let tuned = train(&set, &config, options, &mut Quiet).unwrap();
     assert_eq!(tuned.history.len(), 1);
@@ -422,6 +447,130 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         .sample("reach", &embedding(2), &objects, &start(), 2, 3)
         .unwrap();
     assert_eq!(a, c);
+}
+
+/// The denoiser's outputs for one skill's conditioning on fixed noisy inputs.
+fn denoiser_outputs(model: &TemporalUnet, language: &[f32], objects: [f32; 10]) -> Vec<f32> {
+    let (b, device) = (6, device());
+    let noisy: Vec<f32> = (0..b * H * 8)
+        .map(|i| ((i * 37 % 101) as f32 / 101.0 - 0.5) * 2.0)
+        .collect();
+    let cond = Conditioning {
+        language: Tensor::<2>::from_data(TensorData::new(language.repeat(b), [b, 16]), &device),
+        objects: Tensor::<3>::from_data(TensorData::new(objects.repeat(b), [b, 2, 5]), &device),
+        object_absent: Tensor::<2, Bool>::from_data(
+            TensorData::new([false, language == embedding(2)].repeat(b), [b, 2]),
+            &device,
+        ),
+    };
+    let steps: Vec<usize> = (0..b).map(|i| i * 3).collect();
+    let t = drom_diffusion::model::timestep_embedding(
+        &steps,
+        Config::tiny().model.base_channels,
+        &device,
+    );
+    let x = Tensor::<3>::from_data(TensorData::new(noisy, [b, H, 8]), &device);
+    model
+        .forward(x, t, &cond)
+        .into_data()
+        .try_to_vec::<f32>()
+        .unwrap()
+}
+
+fn mean_gap(a: &[f32], b: &[f32]) -> f32 {
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).sum::<f32>() / a.len() as f32
+}
+
+#[test]
+fn a_fine_tune_holds_a_kept_skill_nearer_where_it_was() {
+    let mut config = Config::tiny();
+    config.train.lr_schedule = LrSchedule::Constant;
+    config.train.learning_rate = 3e-3;
+    config.train.epochs = 150;
+    let options = |init: Option<TemporalUnet>, keep: Option<Keep>| TrainOptions {
+        device: device(),
+        time_budget: None,
+        resume: None,
+        init,
+        keep,
+    };
+    let before = training_set(8);
+    let base = train(&before, &config, options(None, None), &mut Quiet)
+        .unwrap()
+        .model;
+    // "hover" changes: it now ends 20 cm above "reach" instead of 5. Normalisation stays
+    // the base's, as `--init-from` keeps it.
+    let after = training_set_of(
+        &synthetic_dataset_hovering(8, 0.20),
+        Some(before.normalizer.clone()),
+    );
+    config.train.epochs = 60;
+    config.train.learning_rate = 1e-3;
+    let plain = train(
+        &after,
+        &config,
+        options(Some(base.clone()), None),
+        &mut Quiet,
+    )
+    .unwrap()
+    .model;
+    let keep = Keep {
+        kept: vec![true, false],
+        fresh_share: 0.5,
+    };
+    let kept = train(
+        &after,
+        &config,
+        options(Some(base.clone()), Some(keep)),
+        &mut Quiet,
+    )
+    .unwrap()
+    .model;
+
+    let object = |x: f32| [x, 0.1, 0.02, 0.3f32.sin(), 0.3f32.cos()];
+    let both = |a: [f32; 5], b: [f32; 5]| -> [f32; 10] {
+        let mut out = [0.0; 10];
+        out[..5].copy_from_slice(&a);
+        out[5..].copy_from_slice(&b);
+        out
+    };
+    let reach = |m: &TemporalUnet| denoiser_outputs(m, &embedding(2), both(object(0.5), [0.0; 5]));
+    let hover =
+        |m: &TemporalUnet| denoiser_outputs(m, &embedding(4), both(object(0.5), object(0.6)));
+    let (reach_plain, reach_kept) = (
+        mean_gap(&reach(&base), &reach(&plain)),
+        mean_gap(&reach(&base), &reach(&kept)),
+    );
+    let (hover_plain, hover_kept) = (
+        mean_gap(&hover(&base), &hover(&plain)),
+        mean_gap(&hover(&base), &hover(&kept)),
+    );
+    // The tiny model barely tells its two skills apart, so what moves one moves both;
+    // distilling the kept one still holds it nearer (0.54 of plain fine-tuning's move).
+    assert!(
+        reach_kept < 0.7 * reach_plain,
+        "the kept skill's output moved {reach_kept}, with plain fine-tuning {reach_plain}"
+    );
+    assert!(hover_plain > 0.0 && hover_kept > 0.0);
+}
+
+#[test]
+fn keeping_skills_needs_starting_weights() {
+    let set = training_set(4);
+    let options = TrainOptions {
+        device: device(),
+        time_budget: None,
+        resume: None,
+        init: None,
+        keep: Some(Keep {
+            kept: vec![true, false],
+            fresh_share: 0.25,
+        }),
+    };
+    match train(&set, &Config::tiny(), options, &mut Quiet) {
+        Err(err) => assert!(err.to_string().contains("weights"), "{err}"),
+        Ok(_) => panic!("kept skills without starting weights trained"),
+    }
 }
 
 #[test]
@@ -467,6 +616,7 @@ fn a_diverging_run_stops_with_an_error() {
         time_budget: None,
         resume: None,
         init: None,
+        keep: None,
     };
     match train(&set, &config, options, &mut Quiet) {
         Err(DiffusionError::NonFiniteLoss { .. }) => {}
