@@ -553,11 +553,37 @@ impl drom_dataset::Replay for SimReplay<'_> {
         Some(format!("sim-replay-v{REPLAY_VERSION}"))
     }
 
+    /// The trajectories' two halves run at once, each in a simulator of its own: one
+    /// skill's 300 replays took 275 s on one core. Each replay resets the simulator with
+    /// its own index as the seed, so the verdicts do not depend on the cut.
     fn replay(
         &self,
         skill: &Skill,
         samples: &drom_dmp::SkillSamples,
     ) -> Result<Vec<Option<String>>, String> {
+        let n = samples.trajectories.len();
+        let at = n.div_ceil(2);
+        let (first, second) = rayon::join(
+            || self.replay_range(skill, samples, 0..at),
+            || self.replay_range(skill, samples, at..n),
+        );
+        let mut verdicts = first?;
+        verdicts.extend(second?);
+        Ok(verdicts)
+    }
+}
+
+impl SimReplay<'_> {
+    /// [`drom_dataset::Replay::replay`] for the trajectories at `range`, in one simulator.
+    fn replay_range(
+        &self,
+        skill: &Skill,
+        samples: &drom_dmp::SkillSamples,
+        range: std::ops::Range<usize>,
+    ) -> Result<Vec<Option<String>>, String> {
+        if range.is_empty() {
+            return Ok(Vec::new());
+        }
         let spec = self
             .robots
             .get(&skill.spec.robot)
@@ -568,12 +594,14 @@ impl drom_dataset::Replay for SimReplay<'_> {
         let kinds: Vec<&str> = skill.spec.objects.iter().map(|o| o.kind.as_str()).collect();
         let timing = TimingOptions::default();
         let unfeasible = || Some(FailureCategory::UnfeasibleTrajectory.name().to_string());
-        let mut verdicts = Vec::with_capacity(samples.trajectories.len());
+        let mut verdicts = Vec::with_capacity(range.len());
         for (index, (trajectory, objects)) in samples
             .trajectories
             .iter()
             .zip(&samples.contexts)
             .enumerate()
+            .skip(range.start)
+            .take(range.len())
         {
             let seed = index as u64;
             // One vertical shift must bring every resting object to its simulated height.
@@ -627,9 +655,7 @@ impl drom_dataset::Replay for SimReplay<'_> {
         }
         Ok(verdicts)
     }
-}
 
-impl SimReplay<'_> {
     /// Resets the simulator to `waypoints`' first pose with `objects` and times them
     /// from the arm's configuration there: `None` when either is not possible.
     #[allow(clippy::type_complexity)]
