@@ -181,22 +181,19 @@ impl TrainBatch {
         teacher: &TemporalUnet,
         config: &Config,
         device: &Device,
-    ) {
+    ) -> Result<(), DiffusionError> {
         if rows.is_empty() {
-            return;
+            return Ok(());
         }
-        let part = self.select(rows);
-        let predicted = forward(teacher, &part, config, device)
+        let predicted = forward(teacher, &self.select(rows), config, device)
             .into_data()
             .try_to_vec::<f32>()
-            .unwrap_or_default();
+            .map_err(|e| DiffusionError::Request(format!("reading the teacher's output: {e:?}")))?;
         let per_item = self.target.len() / self.len.max(1);
-        for (slot, &row) in rows.iter().enumerate() {
-            let Some(prediction) = predicted.get(slot * per_item..(slot + 1) * per_item) else {
-                continue;
-            };
+        for (&row, prediction) in rows.iter().zip(predicted.chunks_exact(per_item)) {
             self.target[row * per_item..(row + 1) * per_item].copy_from_slice(prediction);
         }
+        Ok(())
     }
 
     /// The items at `rows`, in that order.
@@ -226,23 +223,8 @@ impl TrainBatch {
 
     /// The first `at` items and the rest.
     fn split(&self, at: usize) -> (TrainBatch, TrainBatch) {
-        let per_item = |v: &[f32]| v.len() / self.len.max(1);
-        let (traj, lang, objs) = (
-            per_item(&self.x_noisy),
-            per_item(&self.language),
-            per_item(&self.objects),
-        );
-        let slots = self.absent.len() / self.len.max(1);
-        let part = |range: std::ops::Range<usize>| TrainBatch {
-            x_noisy: self.x_noisy[range.start * traj..range.end * traj].to_vec(),
-            target: self.target[range.start * traj..range.end * traj].to_vec(),
-            steps: self.steps[range.clone()].to_vec(),
-            language: self.language[range.start * lang..range.end * lang].to_vec(),
-            objects: self.objects[range.start * objs..range.end * objs].to_vec(),
-            absent: self.absent[range.start * slots..range.end * slots].to_vec(),
-            len: range.len(),
-        };
-        (part(0..at), part(at..self.len))
+        let rows: Vec<usize> = (0..self.len).collect();
+        (self.select(&rows[..at]), self.select(&rows[at..]))
     }
 }
 
@@ -342,7 +324,7 @@ pub fn train(
                 let rows: Vec<usize> = (0..chunk.len())
                     .filter(|&r| kept[set.skill_index[chunk[r]] as usize])
                     .collect();
-                host.distill(&rows, teacher, config, &options.device);
+                host.distill(&rows, teacher, config, &options.device)?;
             }
             let (value, grads) = loss_and_gradients(&model, &host, config, &device);
             if !value.is_finite() {
@@ -450,7 +432,7 @@ fn taught_skills(set: &TrainingSet, kept: &[bool]) -> Vec<bool> {
     let mut taught: Vec<bool> = kept.iter().map(|k| !k).collect();
     for fresh in (0..kept.len()).filter(|&f| !kept[f]) {
         let mut near: Vec<(f32, usize)> = (0..kept.len())
-            .filter(|&k| kept[k] && k < centroids.len() && fresh < centroids.len())
+            .filter(|&k| kept[k])
             .map(|k| (dot(&centroids[fresh], &centroids[k]), k))
             .collect();
         near.sort_by(|a, b| b.0.total_cmp(&a.0));
@@ -810,7 +792,7 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(8);
         let drawn = TrainBatch::draw(&set, &[0, 1, 2], &schedule, &config, &mut rng);
         let mut batch = drawn.select(&[0, 1, 2]);
-        batch.distill(&[0, 2], &teacher, &config, &device);
+        batch.distill(&[0, 2], &teacher, &config, &device).unwrap();
         let predicted = forward(&teacher, &drawn, &config, &device)
             .into_data()
             .try_to_vec::<f32>()

@@ -450,7 +450,12 @@ fn checkpoint_round_trip_gives_identical_outputs() {
 }
 
 /// The denoiser's outputs for one skill's conditioning on fixed noisy inputs.
-fn denoiser_outputs(model: &TemporalUnet, language: &[f32], objects: [f32; 10]) -> Vec<f32> {
+fn denoiser_outputs(
+    model: &TemporalUnet,
+    language: &[f32],
+    objects: [f32; 10],
+    absent: [bool; 2],
+) -> Vec<f32> {
     let (b, device) = (6, device());
     let noisy: Vec<f32> = (0..b * H * 8)
         .map(|i| ((i * 37 % 101) as f32 / 101.0 - 0.5) * 2.0)
@@ -459,7 +464,7 @@ fn denoiser_outputs(model: &TemporalUnet, language: &[f32], objects: [f32; 10]) 
         language: Tensor::<2>::from_data(TensorData::new(language.repeat(b), [b, 16]), &device),
         objects: Tensor::<3>::from_data(TensorData::new(objects.repeat(b), [b, 2, 5]), &device),
         object_absent: Tensor::<2, Bool>::from_data(
-            TensorData::new([false, language == embedding(2)].repeat(b), [b, 2]),
+            TensorData::new(absent.repeat(b), [b, 2]),
             &device,
         ),
     };
@@ -534,9 +539,17 @@ fn a_fine_tune_holds_a_kept_skill_nearer_where_it_was() {
         out[5..].copy_from_slice(&b);
         out
     };
-    let reach = |m: &TemporalUnet| denoiser_outputs(m, &embedding(2), both(object(0.5), [0.0; 5]));
-    let hover =
-        |m: &TemporalUnet| denoiser_outputs(m, &embedding(4), both(object(0.5), object(0.6)));
+    let reach = |m: &TemporalUnet| {
+        denoiser_outputs(m, &embedding(2), both(object(0.5), [0.0; 5]), [false, true])
+    };
+    let hover = |m: &TemporalUnet| {
+        denoiser_outputs(
+            m,
+            &embedding(4),
+            both(object(0.5), object(0.6)),
+            [false, false],
+        )
+    };
     let (reach_plain, reach_kept) = (
         mean_gap(&reach(&base), &reach(&plain)),
         mean_gap(&reach(&base), &reach(&kept)),
