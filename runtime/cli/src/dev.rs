@@ -608,7 +608,7 @@ impl Session {
                     replay,
                     init_from: Some(model.clone()),
                     learning_rate,
-                    keep_known: true,
+                    known: crate::diffusion::Known::Served,
                 };
                 let result = crate::diffusion::run_training(
                     &generation.loaded,

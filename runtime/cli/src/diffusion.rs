@@ -12,7 +12,7 @@ use burn::prelude::Device;
 use drom_core::skill::Skill;
 use drom_core::{DEFAULT_HORIZON, ObjectPose, Pose, Waypoint};
 use drom_dataset::{BuildOptions, Cache, Manifest, build_with, drom_home, read_dataset};
-use drom_diffusion::checkpoint::{self, CHECKPOINT_FORMAT, CheckpointManifest};
+use drom_diffusion::checkpoint::{self, CHECKPOINT_FORMAT, CheckpointManifest, ServedNetworks};
 use drom_diffusion::eval::{CaseResult, SkillReport, evaluate_case, summarize};
 use drom_diffusion::normalize::Normalizer;
 use drom_diffusion::{
@@ -97,6 +97,24 @@ pub struct TrainArgs {
     /// from their data), so a fine-tune for one new skill does not move the others.
     #[arg(long, requires = "init_from")]
     relearn_all: bool,
+    /// With `--init-from`: one network for every skill. The unchanged skills are distilled
+    /// into the fine-tuned network (their targets are the starting network's predictions)
+    /// instead of staying served by the starting checkpoint's networks; they then drift by
+    /// a few millimetres.
+    #[arg(long, requires = "init_from", conflicts_with = "relearn_all")]
+    one_network: bool,
+}
+
+/// How a fine-tune treats the skills its starting checkpoint knows as they are now.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Known {
+    /// The starting checkpoint's networks keep serving them, unchanged; the new network
+    /// learns the new or changed skills with the whole budget.
+    Served,
+    /// One network: their targets are the starting network's own predictions.
+    Distilled,
+    /// Every skill learns from its data again.
+    Relearned,
 }
 
 /// Where `fitted` (the current datasets' bounds) reaches past `given` (a checkpoint's) by
@@ -128,10 +146,9 @@ fn normalisation_overflow(given: &Normalizer, fitted: &Normalizer) -> Vec<String
     beyond
 }
 
-/// Which of `set`'s skills keep what the checkpoint at `from` (trained on `known`) does:
-/// those it has with the same folder hash. `None` when it knows all of them (a plain
-/// fine-tune) or none.
-fn keep_known_skills(set: &TrainingSet, known: &[SkillMeta], from: &Path) -> Option<Keep> {
+/// Per skill of `set`: whether the checkpoint trained on `known` has it with the same
+/// folder hash. `None` when it knows all of them (a plain fine-tune) or none.
+fn known_skills(set: &TrainingSet, known: &[SkillMeta]) -> Option<Vec<bool>> {
     let kept: Vec<bool> = set
         .skills
         .iter()
@@ -148,9 +165,21 @@ fn keep_known_skills(set: &TrainingSet, known: &[SkillMeta], from: &Path) -> Opt
         .filter(|(_, kept)| !**kept)
         .map(|(s, _)| s.id.as_str())
         .collect();
-    if fresh.is_empty() || fresh.len() == kept.len() {
-        return None;
-    }
+    (!fresh.is_empty() && fresh.len() < kept.len()).then_some(kept)
+}
+
+fn skill_ids(set: &TrainingSet, which: &[bool], wanted: bool) -> Vec<String> {
+    set.skills
+        .iter()
+        .zip(which)
+        .filter(|(_, w)| **w == wanted)
+        .map(|(s, _)| s.id.clone())
+        .collect()
+}
+
+/// Distils the skills `kept` into the fine-tune from `from` (see [`Keep`]).
+fn distil_known_skills(set: &TrainingSet, kept: Vec<bool>, from: &Path) -> Keep {
+    let fresh = skill_ids(set, &kept, false);
     let keep = Keep {
         kept,
         fresh_share: FRESH_SHARE,
@@ -163,14 +192,14 @@ fn keep_known_skills(set: &TrainingSet, known: &[SkillMeta], from: &Path) -> Opt
         .map(|(s, _)| s.id.as_str())
         .collect();
     eprintln!(
-        "keeping the {} skill(s) {} already knows; learning from their data: {}, beside the \
-         nearest phrased {} (--relearn-all retrains every skill)",
+        "distilling the {} skill(s) {} already knows into one network; learning from their \
+         data: {}, beside the nearest phrased {} (--relearn-all retrains every skill)",
         keep.kept.len() - fresh.len(),
         from.display(),
         fresh.join(", "),
         neighbours.join(", ")
     );
-    Some(keep)
+    keep
 }
 
 /// A learning rate: a finite number above zero.
@@ -304,8 +333,8 @@ pub struct TrainJob {
     pub replay: bool,
     pub init_from: Option<PathBuf>,
     pub learning_rate: Option<f64>,
-    /// With `init_from`: skills unchanged since that checkpoint keep its behaviour.
-    pub keep_known: bool,
+    /// With `init_from`: what becomes of the skills unchanged since that checkpoint.
+    pub known: Known,
 }
 
 /// The least share of a fine-tune's items drawn from the skills it teaches (and their
@@ -330,7 +359,13 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         replay: !args.no_replay,
         init_from: args.init_from.clone(),
         learning_rate: args.learning_rate,
-        keep_known: !args.relearn_all,
+        known: if args.relearn_all {
+            Known::Relearned
+        } else if args.one_network {
+            Known::Distilled
+        } else {
+            Known::Served
+        },
     };
     let bar = if cli.json {
         ProgressBar::hidden()
@@ -460,6 +495,8 @@ pub fn run_training(
 
     let mut init = None;
     let mut known = None;
+    // Skills the resumed checkpoint leaves to other networks: they stay so.
+    let mut resumed_served: Vec<String> = Vec::new();
     let (mut config, resume) = if let Some(from) = &job.init_from {
         let (model, previous) = checkpoint::load(from, &device)
             .with_context(|| format!("cannot start from {}", from.display()))?;
@@ -503,6 +540,11 @@ pub fn run_training(
                 dir.display()
             );
         }
+        resumed_served = previous
+            .served_by
+            .iter()
+            .flat_map(|by| by.skills.iter().cloned())
+            .collect();
         (previous.config, Some(state))
     } else {
         let mut config = requested_config.unwrap_or_else(Config::paper);
@@ -522,10 +564,37 @@ pub fn run_training(
     let conditioning = skill_conditioning(&loaded.skills.skills)?;
     let (init, normalizer) = init.unzip();
     let set = TrainingSet::with_normalizer(&dataset, &manifest, conditioning, normalizer)?;
-    let keep = match (&known, &job.init_from) {
-        (Some(known), Some(from)) if job.keep_known => keep_known_skills(&set, known, from),
-        _ => None,
-    };
+    let kept = known.as_deref().and_then(|known| known_skills(&set, known));
+    let (mut keep, mut learn_only, mut served) = (None, None, ServedNetworks::default());
+    match (kept, &job.init_from, job.known) {
+        (Some(kept), Some(from), Known::Served) => {
+            let kept_ids = skill_ids(&set, &kept, true);
+            served = checkpoint::networks_serving(from, &kept_ids)
+                .with_context(|| format!("cannot keep the skills {} serves", from.display()))?;
+            eprintln!(
+                "the {} skill(s) {} already knows stay served by its network(s), unchanged; \
+                 learning: {} (--one-network distils them into one network, --relearn-all \
+                 retrains every skill)",
+                kept_ids.len(),
+                from.display(),
+                skill_ids(&set, &kept, false).join(", ")
+            );
+            learn_only = Some(kept.iter().map(|k| !k).collect());
+        }
+        (Some(kept), Some(from), Known::Distilled) => {
+            keep = Some(distil_known_skills(&set, kept, from));
+        }
+        _ if !resumed_served.is_empty() => {
+            served = checkpoint::networks_serving(&dir, &resumed_served)?;
+            learn_only = Some(
+                set.skills
+                    .iter()
+                    .map(|s| !resumed_served.contains(&s.id))
+                    .collect(),
+            );
+        }
+        _ => {}
+    }
 
     let options = TrainOptions {
         device,
@@ -533,6 +602,7 @@ pub fn run_training(
         resume,
         init,
         keep,
+        learn_only,
     };
     let outcome = train(&set, &config, options, observer)?;
     let last = outcome
@@ -558,6 +628,7 @@ pub fn run_training(
         final_val_loss: last.val_loss,
         best_loss,
         elapsed_s: last.elapsed_s,
+        served_by: checkpoint::write_served(&dir, &served)?,
     };
     checkpoint::save(
         &dir,
@@ -657,14 +728,14 @@ pub(crate) fn ready_from(
     encoder: Arc<Encoder>,
     warn: bool,
 ) -> anyhow::Result<Ready> {
-    let (unet, manifest) = checkpoint::load(dir, &device)?;
+    let model = checkpoint::load_model(dir, &device)?;
     let registry: Vec<(String, String)> = loaded
         .skills
         .skills
         .iter()
         .map(|s| (s.spec.id.0.clone(), s.content_hash.clone()))
         .collect();
-    let diff = checkpoint::check_skill_set(&manifest, dir, &registry)?;
+    let diff = checkpoint::check_skill_set(&model.manifest, dir, &registry)?;
     if !diff.changed.is_empty() && warn {
         eprintln!(
             "warning: changed since {} was trained: {} (retrain with `drom train`)",
@@ -674,7 +745,7 @@ pub(crate) fn ready_from(
     }
     Ok(Ready {
         loaded,
-        model: DiffusionModel::new(unet, manifest, device),
+        model,
         encoder,
     })
 }

@@ -412,8 +412,9 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
         );
     }
 
-    // A fine-tune after a skill is added keeps the two the checkpoint knows and teaches
-    // the new one; `--relearn-all` retrains all three.
+    // A fine-tune after a skill is added leaves the two skills the checkpoint knows to its
+    // network, which samples them exactly as before, and teaches the new one;
+    // `--one-network` distils the two into the new network, `--relearn-all` retrains all.
     let added = skills.join("lift_cube");
     copy_dir(&skills.join("pick_cube"), &added);
     let yaml = std::fs::read_to_string(added.join("skill.yaml")).unwrap();
@@ -422,9 +423,9 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
         yaml.replace("id: pick_cube", "id: lift_cube"),
     )
     .unwrap();
+    let model = home.path().join("models/diffusion/default");
+    let tuned = home.path().join("models/diffusion/tuned");
     let fine_tune = |extra: &[&str]| {
-        let model = home.path().join("models/diffusion/default");
-        let tuned = home.path().join("models/diffusion/tuned");
         let mut args = vec![
             "train",
             "--init-from",
@@ -440,14 +441,70 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
         assert!(out.status.success(), "{}", text(&out.stderr));
         text(&out.stderr)
     };
+    let candidates = |model: &std::path::Path, skill: &str| {
+        let out = home.path().join("served.json");
+        let generate = drom(
+            home.path(),
+            &skills,
+            &[
+                "generate",
+                "--model",
+                model.to_str().unwrap(),
+                "--skill",
+                skill,
+                "--object",
+                "0.45,0.05,0.02,10",
+                "--n",
+                "2",
+                "--seed",
+                "4",
+                "--out",
+                out.to_str().unwrap(),
+            ],
+        );
+        assert!(
+            generate.status.code().is_some_and(|c| c <= 1),
+            "{}",
+            text(&generate.stderr)
+        );
+        let written: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        written["candidates"].clone()
+    };
     let stderr = fine_tune(&[]);
     assert!(
-        stderr.contains("keeping the 2 skill(s)")
+        stderr.contains("the 2 skill(s)")
+            && stderr.contains("stay served")
+            && stderr.contains("learning: lift_cube"),
+        "{stderr}"
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(tuned.join("manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(manifest["served_by"].as_array().unwrap().len(), 1);
+    assert_eq!(
+        candidates(&tuned, "pick_cube"),
+        candidates(&model, "pick_cube")
+    );
+    assert_ne!(
+        candidates(&tuned, "lift_cube"),
+        candidates(&tuned, "pick_cube")
+    );
+    let stderr = fine_tune(&["--one-network"]);
+    assert!(
+        stderr.contains("distilling the 2 skill(s)")
             && stderr.contains("learning from their data: lift_cube"),
         "{stderr}"
     );
+    assert!(
+        !tuned.join("served").exists()
+            || std::fs::read_dir(tuned.join("served")).unwrap().count() == 0
+    );
     let stderr = fine_tune(&["--relearn-all"]);
-    assert!(!stderr.contains("keeping"), "{stderr}");
+    assert!(
+        !stderr.contains("distilling") && !stderr.contains("stay served"),
+        "{stderr}"
+    );
     std::fs::remove_dir_all(&added).unwrap();
 
     // Removing a skill the model was trained on makes the checkpoint unusable, clearly.

@@ -90,6 +90,7 @@ fn bench(c: &mut Criterion) {
         final_val_loss: None,
         best_loss: 0.0,
         elapsed_s: 0.0,
+        served_by: Vec::new(),
     };
     let sampler = DiffusionModel::new(model.clone(), manifest, device.clone());
     let embedding = vec![0.05f32; m.language_dim];

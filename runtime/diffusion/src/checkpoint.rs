@@ -13,6 +13,7 @@ use crate::config::Config;
 use crate::data::SkillMeta;
 use crate::model::TemporalUnet;
 use crate::normalize::Normalizer;
+use crate::sample::DiffusionModel;
 use crate::train::{EpochRecord, ResumeState, StopReason};
 
 pub const CHECKPOINT_FORMAT: u32 = 1;
@@ -34,12 +35,26 @@ pub struct CheckpointManifest {
     pub final_val_loss: Option<f64>,
     pub best_loss: f64,
     pub elapsed_s: f64,
+    /// Skills left to the networks this checkpoint was fine-tuned from, each stored as a
+    /// checkpoint of its own under this directory; the others are this network's. Empty
+    /// when one network serves every skill.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub served_by: Vec<ServedBy>,
+}
+
+/// A network under a checkpoint that serves some of its skills.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ServedBy {
+    /// The network's checkpoint directory, relative to the one that lists it.
+    pub dir: String,
+    pub skills: Vec<String>,
 }
 
 const MANIFEST: &str = "manifest.json";
 const WEIGHTS: &str = "model.safetensors";
 const OPTIMIZER: &str = "optimizer.bin";
 const LOSSES: &str = "loss.csv";
+const SERVED: &str = "served";
 
 fn write(path: PathBuf, bytes: &[u8]) -> Result<(), DiffusionError> {
     drom_core::fs::atomic_write(&path, bytes).map_err(|e| DiffusionError::Checkpoint {
@@ -75,7 +90,8 @@ pub fn save(
     write(dir.join(LOSSES), loss_csv(history).as_bytes())?;
     let json =
         serde_json::to_vec_pretty(manifest).map_err(|e| checkpoint_error(dir, e.to_string()))?;
-    write(dir.join(MANIFEST), &json)
+    write(dir.join(MANIFEST), &json)?;
+    prune_served(dir, manifest)
 }
 
 pub fn loss_csv(history: &[EpochRecord]) -> String {
@@ -158,6 +174,139 @@ pub fn load(
         ));
     }
     Ok((model, manifest))
+}
+
+/// The checkpoint in `dir` ready to sample, with the networks that serve some of its
+/// skills (see [`CheckpointManifest::served_by`]).
+pub fn load_model(dir: &Path, device: &Device) -> Result<DiffusionModel, DiffusionError> {
+    let (model, manifest) = load(dir, device)?;
+    let mut served = Vec::with_capacity(manifest.served_by.len());
+    for by in &manifest.served_by {
+        let sub = dir.join(&by.dir);
+        let (network, network_manifest) = load(&sub, device)?;
+        if !network_manifest.served_by.is_empty() {
+            return Err(checkpoint_error(
+                &sub,
+                "a serving network must be a single network, not serve others itself",
+            ));
+        }
+        if let Some(unknown) = by
+            .skills
+            .iter()
+            .find(|id| !network_manifest.skills.iter().any(|s| &s.id == *id))
+        {
+            return Err(checkpoint_error(
+                &sub,
+                format!("listed as serving `{unknown}`, which this network was not trained on"),
+            ));
+        }
+        served.push((
+            DiffusionModel::new(network, network_manifest, device.clone()),
+            by.skills.clone(),
+        ));
+    }
+    Ok(DiffusionModel::new(model, manifest, device.clone()).with_served(served))
+}
+
+/// Networks read from a checkpoint to be stored under another (which may be the same
+/// directory, overwritten after): see [`networks_serving`] and [`write_served`].
+#[derive(Default)]
+pub struct ServedNetworks(Vec<(Vec<u8>, CheckpointManifest, Vec<String>)>);
+
+impl std::fmt::Debug for ServedNetworks {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list()
+            .entries(self.0.iter().map(|(_, _, skills)| skills))
+            .finish()
+    }
+}
+
+/// The networks of the checkpoint in `from` that serve `skills`: the ones it leaves to
+/// networks of its own, and its main network for the rest. Read into memory, so a
+/// fine-tune may overwrite `from` itself.
+pub fn networks_serving(from: &Path, skills: &[String]) -> Result<ServedNetworks, DiffusionError> {
+    let manifest = read_manifest(from)?;
+    let mut networks = Vec::new();
+    let mut own: Vec<String> = Vec::new();
+    for id in skills {
+        if !manifest.skills.iter().any(|s| &s.id == id) {
+            return Err(checkpoint_error(
+                from,
+                format!("cannot serve `{id}`: the checkpoint was not trained on it"),
+            ));
+        }
+        if !manifest.served_by.iter().any(|by| by.skills.contains(id)) {
+            own.push(id.clone());
+        }
+    }
+    let read = |dir: &Path| -> Result<(Vec<u8>, CheckpointManifest), DiffusionError> {
+        let path = dir.join(WEIGHTS);
+        let weights = std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))?;
+        let mut manifest = read_manifest(dir)?;
+        manifest.served_by.clear();
+        Ok((weights, manifest))
+    };
+    if !own.is_empty() {
+        let (weights, manifest) = read(from)?;
+        networks.push((weights, manifest, own));
+    }
+    for by in &manifest.served_by {
+        let wanted: Vec<String> = by
+            .skills
+            .iter()
+            .filter(|id| skills.contains(id))
+            .cloned()
+            .collect();
+        if !wanted.is_empty() {
+            let (weights, manifest) = read(&from.join(&by.dir))?;
+            networks.push((weights, manifest, wanted));
+        }
+    }
+    Ok(ServedNetworks(networks))
+}
+
+/// Stores `networks` under the checkpoint directory `dir` and returns what its manifest
+/// lists. Each network's directory is named by its weights' hash, so what the manifest
+/// in place still lists is never overwritten; [`save`] removes the others once the new
+/// manifest is written.
+pub fn write_served(
+    dir: &Path,
+    networks: &ServedNetworks,
+) -> Result<Vec<ServedBy>, DiffusionError> {
+    let mut listed = Vec::with_capacity(networks.0.len());
+    for (weights, manifest, skills) in &networks.0 {
+        let hash = drom_core::hash::hash_bytes(weights);
+        let relative = format!("{SERVED}/{}", &hash[..hash.len().min(16)]);
+        let sub = dir.join(&relative);
+        if read_manifest(&sub).ok().as_ref() != Some(manifest) {
+            std::fs::create_dir_all(&sub).map_err(|e| DiffusionError::io(&sub, e))?;
+            write(sub.join(WEIGHTS), weights)?;
+            let json = serde_json::to_vec_pretty(manifest)
+                .map_err(|e| checkpoint_error(&sub, e.to_string()))?;
+            write(sub.join(MANIFEST), &json)?;
+        }
+        listed.push(ServedBy {
+            dir: relative,
+            skills: skills.clone(),
+        });
+    }
+    Ok(listed)
+}
+
+/// Removes the networks under `dir` that `manifest` no longer lists.
+fn prune_served(dir: &Path, manifest: &CheckpointManifest) -> Result<(), DiffusionError> {
+    let root = dir.join(SERVED);
+    let Ok(entries) = std::fs::read_dir(&root) else {
+        return Ok(());
+    };
+    for entry in entries.flatten() {
+        let relative = format!("{SERVED}/{}", entry.file_name().to_string_lossy());
+        if !manifest.served_by.iter().any(|by| by.dir == relative) {
+            let path = entry.path();
+            std::fs::remove_dir_all(&path).map_err(|e| DiffusionError::io(&path, e))?;
+        }
+    }
+    Ok(())
 }
 
 /// Everything `--resume` needs, on `device`.

@@ -24,6 +24,9 @@ pub struct DiffusionModel {
     pub manifest: CheckpointManifest,
     schedule: NoiseSchedule,
     device: Device,
+    /// Networks that serve some skills in this one's place, with those skills: a live
+    /// fine-tune leaves the skills it did not learn to the network that knew them.
+    served: Vec<(DiffusionModel, Vec<String>)>,
 }
 
 /// How to sample, beyond what the checkpoint fixes.
@@ -58,7 +61,27 @@ impl DiffusionModel {
             manifest,
             schedule,
             device,
+            served: Vec::new(),
         }
+    }
+
+    /// This model with `served` answering for the skills listed beside each.
+    pub fn with_served(mut self, served: Vec<(DiffusionModel, Vec<String>)>) -> DiffusionModel {
+        self.served = served;
+        self
+    }
+
+    /// The network that samples `skill`: this one, or one serving it in its place.
+    pub fn network_for(&self, skill: &str) -> &DiffusionModel {
+        self.served
+            .iter()
+            .find(|(_, skills)| skills.iter().any(|s| s == skill))
+            .map_or(self, |(network, _)| network)
+    }
+
+    /// How many networks answer: 1, plus those serving skills in this one's place.
+    pub fn networks(&self) -> usize {
+        1 + self.served.len()
     }
 
     pub fn device(&self) -> &Device {
@@ -117,6 +140,10 @@ impl DiffusionModel {
         seed: u64,
         options: &SampleOptions,
     ) -> Result<Vec<Vec<Waypoint>>, DiffusionError> {
+        let network = self.network_for(skill);
+        if !std::ptr::eq(network, self) {
+            return network.sample_with(skill, embedding, objects, start, n, seed, options);
+        }
         let ddim_steps = options
             .ddim_steps
             .unwrap_or(self.manifest.config.diffusion.ddim_steps);

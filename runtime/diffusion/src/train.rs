@@ -60,6 +60,10 @@ pub struct TrainOptions {
     pub init: Option<TemporalUnet>,
     /// With `init`: skills whose behaviour the fine-tune keeps.
     pub keep: Option<Keep>,
+    /// Per skill of the training set: train and validate on these skills' items only.
+    /// A fine-tune whose other skills stay served by the weights it started from learns
+    /// its new skills with the whole budget.
+    pub learn_only: Option<Vec<bool>>,
 }
 
 /// A fine-tune that leaves the skills the starting weights already know as they are.
@@ -246,7 +250,24 @@ pub fn train(
     let n_val = ((set.n as f64) * train_cfg.validation_fraction).round() as usize;
     let n_val = n_val.min(set.n.saturating_sub(1));
     let (val_idx, train_idx) = order.split_at(n_val);
-    let mut train_idx = train_idx.to_vec();
+    let (mut val_idx, mut train_idx) = (val_idx.to_vec(), train_idx.to_vec());
+    if let Some(only) = &options.learn_only {
+        if only.len() != set.skills.len() {
+            return Err(DiffusionError::Config(format!(
+                "learn_only names {} skills, the data has {}",
+                only.len(),
+                set.skills.len()
+            )));
+        }
+        let learned = |i: &usize| only[set.skill_index[*i] as usize];
+        train_idx.retain(learned);
+        val_idx.retain(learned);
+        if train_idx.is_empty() {
+            return Err(DiffusionError::Config(
+                "learn_only leaves no training data".into(),
+            ));
+        }
+    }
     let teacher = match (&options.keep, &options.init, &options.resume) {
         (Some(keep), Some(init), None) => {
             if keep.kept.len() != set.skills.len() {

@@ -126,6 +126,7 @@ fn manifest_for(set: &TrainingSet, config: &Config) -> CheckpointManifest {
         final_val_loss: None,
         best_loss: 0.0,
         elapsed_s: 0.0,
+        served_by: Vec::new(),
     }
 }
 
@@ -216,6 +217,7 @@ fn training_overfits_four_trajectories() {
         resume: None,
         init: None,
         keep: None,
+        learn_only: None,
     };
     let outcome = train(&set, &config, options, &mut Quiet).unwrap();
     let losses: Vec<f64> = outcome.history.iter().map(|r| r.train_loss).collect();
@@ -378,6 +380,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         resume: None,
         init: None,
         keep: None,
+        learn_only: None,
     };
     let outcome = train(&set, &config, options, &mut Quiet).unwrap();
     let dir = tempfile::tempdir().unwrap();
@@ -417,6 +420,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         resume: Some(state),
         init: None,
         keep: None,
+        learn_only: None,
     };
     let resumed = train(&set, &config, options, &mut Quiet).unwrap();
     let epochs: Vec<usize> = resumed.history.iter().map(|r| r.epoch).collect();
@@ -439,6 +443,7 @@ fn checkpoint_round_trip_gives_identical_outputs() {
         resume: None,
         init: Some(weights),
         keep: None,
+        learn_only: None,
     };
     let tuned = train(&set, &config, options, &mut Quiet).unwrap();
     assert_eq!(tuned.history.len(), 1);
@@ -498,6 +503,7 @@ fn a_fine_tune_holds_a_kept_skill_nearer_where_it_was() {
         resume: None,
         init,
         keep,
+        learn_only: None,
     };
     let before = training_set(8);
     let base = train(&before, &config, options(None, None), &mut Quiet)
@@ -581,6 +587,7 @@ fn keeping_skills_needs_starting_weights() {
             kept: vec![true, false],
             fresh_share: 0.25,
         }),
+        learn_only: None,
     };
     match train(&set, &Config::tiny(), options, &mut Quiet) {
         Err(err) => assert!(err.to_string().contains("weights"), "{err}"),
@@ -632,6 +639,7 @@ fn a_diverging_run_stops_with_an_error() {
         resume: None,
         init: None,
         keep: None,
+        learn_only: None,
     };
     match train(&set, &config, options, &mut Quiet) {
         Err(DiffusionError::NonFiniteLoss { .. }) => {}
@@ -758,4 +766,122 @@ fn a_config_file_with_an_unknown_key_or_bad_sizes_is_refused() {
         .unwrap()
         .replace("horizon:", "horizn:");
     assert!(Config::from_yaml(&unknown).is_err());
+}
+
+fn reach_and_hover(model: &DiffusionModel) -> (Vec<Vec<Waypoint>>, Vec<Vec<Waypoint>>) {
+    let cube = ObjectPose {
+        position: [0.5, 0.1, 0.02],
+        yaw_rad: 0.3,
+    };
+    let target = ObjectPose {
+        position: [0.6, -0.1, 0.02],
+        yaw_rad: 0.0,
+    };
+    (
+        model
+            .sample("reach", &embedding(2), &[cube], &start(), 2, 5)
+            .unwrap(),
+        model
+            .sample("hover", &embedding(4), &[cube, target], &start(), 2, 5)
+            .unwrap(),
+    )
+}
+
+#[test]
+fn served_skills_sample_exactly_as_the_network_that_knew_them() {
+    let set = training_set(4);
+    let config = Config::tiny();
+    let manifest = manifest_for(&set, &config);
+    let (base, tuned, retuned) = (
+        TemporalUnet::new(&config.model, &device()),
+        TemporalUnet::new(&config.model, &device()),
+        TemporalUnet::new(&config.model, &device()),
+    );
+    let base_dir = tempfile::tempdir().unwrap();
+    checkpoint::save(base_dir.path(), &base, &[], &[], &manifest).unwrap();
+    let base_model = DiffusionModel::new(base.clone(), manifest.clone(), device());
+
+    // A fine-tune that learned "hover" and leaves "reach" to the base network.
+    let tuned_dir = tempfile::tempdir().unwrap();
+    let networks = checkpoint::networks_serving(base_dir.path(), &["reach".into()]).unwrap();
+    let mut tuned_manifest = manifest.clone();
+    tuned_manifest.served_by = checkpoint::write_served(tuned_dir.path(), &networks).unwrap();
+    checkpoint::save(tuned_dir.path(), &tuned, &[], &[], &tuned_manifest).unwrap();
+    let composite = checkpoint::load_model(tuned_dir.path(), &device()).unwrap();
+    assert_eq!(composite.networks(), 2);
+    let tuned_model = DiffusionModel::new(tuned.clone(), manifest.clone(), device());
+    let (reach, hover) = reach_and_hover(&composite);
+    assert_eq!(reach, reach_and_hover(&base_model).0);
+    assert_eq!(hover, reach_and_hover(&tuned_model).1);
+    assert_ne!(hover, reach_and_hover(&base_model).1);
+
+    // Fine-tuned again, in place, keeping both: "reach" still comes from the base network,
+    // "hover" from the first fine-tune's, flat under the new checkpoint.
+    let networks =
+        checkpoint::networks_serving(tuned_dir.path(), &["reach".into(), "hover".into()]).unwrap();
+    let mut retuned_manifest = manifest.clone();
+    retuned_manifest.served_by = checkpoint::write_served(tuned_dir.path(), &networks).unwrap();
+    checkpoint::save(tuned_dir.path(), &retuned, &[], &[], &retuned_manifest).unwrap();
+    let composite = checkpoint::load_model(tuned_dir.path(), &device()).unwrap();
+    assert_eq!(composite.networks(), 3);
+    assert_eq!(
+        reach_and_hover(&composite),
+        (
+            reach_and_hover(&base_model).0,
+            reach_and_hover(&tuned_model).1
+        )
+    );
+    let served = |dir: &std::path::Path| std::fs::read_dir(dir.join("served")).unwrap().count();
+    assert_eq!(served(tuned_dir.path()), 2);
+    // A run that serves every skill itself leaves no network behind.
+    checkpoint::save(tuned_dir.path(), &retuned, &[], &[], &manifest).unwrap();
+    assert_eq!(served(tuned_dir.path()), 0);
+}
+
+#[test]
+fn a_served_skill_its_network_does_not_know_is_refused() {
+    let set = training_set(4);
+    let config = Config::tiny();
+    let mut manifest = manifest_for(&set, &config);
+    let network = TemporalUnet::new(&config.model, &device());
+    let dir = tempfile::tempdir().unwrap();
+    let err = checkpoint::networks_serving(dir.path(), &["reach".into()]).unwrap_err();
+    assert!(err.to_string().contains("drom train"), "{err}");
+    checkpoint::save(dir.path(), &network, &[], &[], &manifest).unwrap();
+    let err = checkpoint::networks_serving(dir.path(), &["stack".into()]).unwrap_err();
+    assert!(err.to_string().contains("`stack`"), "{err}");
+
+    let networks = checkpoint::networks_serving(dir.path(), &["reach".into()]).unwrap();
+    manifest.served_by = checkpoint::write_served(dir.path(), &networks).unwrap();
+    manifest.served_by[0].skills = vec!["stack".into()];
+    checkpoint::save(dir.path(), &network, &[], &[], &manifest).unwrap();
+    let err = match checkpoint::load_model(dir.path(), &device()) {
+        Err(err) => err.to_string(),
+        Ok(_) => panic!("a network serving a skill it was not trained on loaded"),
+    };
+    assert!(err.contains("`stack`") && err.contains("served/"), "{err}");
+}
+
+#[test]
+fn learning_only_some_skills_needs_one_of_them_with_data() {
+    let set = training_set(4);
+    let mut config = Config::tiny();
+    config.train.epochs = 1;
+    for (only, expected) in [
+        (vec![true], "names 1 skills"),
+        (vec![false, false], "no training data"),
+    ] {
+        let options = TrainOptions {
+            device: device(),
+            time_budget: None,
+            resume: None,
+            init: None,
+            keep: None,
+            learn_only: Some(only),
+        };
+        match train(&set, &config, options, &mut Quiet) {
+            Err(err) => assert!(err.to_string().contains(expected), "{err}"),
+            Ok(_) => panic!("trained with learn_only naming no usable skill"),
+        }
+    }
 }
