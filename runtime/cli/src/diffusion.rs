@@ -991,6 +991,12 @@ pub struct EvalKinematicArgs {
     /// Which poses: `in-range`, `expanded` (ranges widened 20% along x and y) or `both`.
     #[arg(long, default_value = "both")]
     workspace: String,
+    /// DDIM steps (default: the checkpoint's).
+    #[arg(long)]
+    steps: Option<usize>,
+    /// Sampling temperature (default: each skill's `sampling.temperature`).
+    #[arg(long)]
+    temperature: Option<f64>,
 }
 
 /// The skill with every object range widened by `factor` along x and y about its centre.
@@ -1072,8 +1078,8 @@ pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<Exi
                 truth.trajectories.iter().zip(&truth.contexts).enumerate()
             {
                 let options = drom_diffusion::SampleOptions {
-                    ddim_steps: None,
-                    temperature: skill.spec.sampling.temperature,
+                    ddim_steps: args.steps,
+                    temperature: args.temperature.unwrap_or(skill.spec.sampling.temperature),
                 };
                 let candidates = ready.model.sample_with(
                     &skill.spec.id.0,
