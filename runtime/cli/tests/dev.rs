@@ -437,6 +437,22 @@ fn a_new_skill_is_learned_in_the_background_and_its_checkpoint_swapped_in() {
     let model = home.join("models/diffusion");
     assert!(model.join("default/manifest.json").is_file());
     assert!(model.join("default.previous/manifest.json").is_file());
+    // The two skills it knew stay with the network that learned them.
+    let manifest: Value = serde_json::from_str(
+        &std::fs::read_to_string(model.join("default/manifest.json")).unwrap(),
+    )
+    .unwrap();
+    let served = &manifest["served_by"][0];
+    assert_eq!(
+        served["skills"],
+        serde_json::json!(["button", "pick_cube"]),
+        "{manifest}"
+    );
+    let network = model.join("default").join(served["dir"].as_str().unwrap());
+    assert_eq!(
+        std::fs::read(network.join("model.safetensors")).unwrap(),
+        std::fs::read(model.join("default.previous/model.safetensors")).unwrap()
+    );
     let after = session.ask("wave hello to the visitor");
     assert!(after.get("model").is_none(), "{after}");
 }
