@@ -497,6 +497,8 @@ pub fn run_training(
     let mut known = None;
     // Skills the resumed checkpoint leaves to other networks: they stay so.
     let mut resumed_served: Vec<String> = Vec::new();
+    // Networks the starting checkpoint serves skills from besides its own.
+    let mut from_serving = 0;
     let (mut config, resume) = if let Some(from) = &job.init_from {
         let (model, previous) = checkpoint::load(from, &device)
             .with_context(|| format!("cannot start from {}", from.display()))?;
@@ -529,6 +531,7 @@ pub fn run_training(
             );
         }
         known = Some(previous.skills.clone());
+        from_serving = previous.served_by.len();
         init = Some((model, previous.normalizer));
         (previous.config, None)
     } else if job.resume {
@@ -593,7 +596,15 @@ pub fn run_training(
                     .collect(),
             );
         }
-        _ => {}
+        _ => {
+            if let Some(from) = job.init_from.as_ref().filter(|_| from_serving > 0) {
+                eprintln!(
+                    "training one network for every skill from {}'s own; the {from_serving} \
+                     other network(s) it serves skills from are not kept",
+                    from.display()
+                );
+            }
+        }
     }
 
     let options = TrainOptions {

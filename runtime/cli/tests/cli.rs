@@ -490,6 +490,33 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
         candidates(&tuned, "lift_cube"),
         candidates(&tuned, "pick_cube")
     );
+    // Relearning every skill from the composite makes one network again, and says so.
+    let merged = home.path().join("models/diffusion/merged");
+    let out = drom(
+        home.path(),
+        &skills,
+        &[
+            "train",
+            "--init-from",
+            tuned.to_str().unwrap(),
+            "--model",
+            merged.to_str().unwrap(),
+            "--epochs",
+            "1",
+            "--no-replay",
+            "--relearn-all",
+        ],
+    );
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    assert!(
+        text(&out.stderr).contains("are not kept"),
+        "{}",
+        text(&out.stderr)
+    );
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(merged.join("manifest.json")).unwrap())
+            .unwrap();
+    assert!(manifest.get("served_by").is_none(), "{manifest}");
     let stderr = fine_tune(&["--one-network"]);
     assert!(
         stderr.contains("distilling the 2 skill(s)")
