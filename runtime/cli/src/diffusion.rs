@@ -158,14 +158,8 @@ fn known_skills(set: &TrainingSet, known: &[SkillMeta]) -> Option<Vec<bool>> {
                 .any(|k| k.id == s.id && k.folder_hash == s.folder_hash)
         })
         .collect();
-    let fresh: Vec<&str> = set
-        .skills
-        .iter()
-        .zip(&kept)
-        .filter(|(_, kept)| !**kept)
-        .map(|(s, _)| s.id.as_str())
-        .collect();
-    (!fresh.is_empty() && fresh.len() < kept.len()).then_some(kept)
+    let fresh = kept.iter().filter(|k| !**k).count();
+    (fresh > 0 && fresh < kept.len()).then_some(kept)
 }
 
 fn skill_ids(set: &TrainingSet, which: &[bool], wanted: bool) -> Vec<String> {

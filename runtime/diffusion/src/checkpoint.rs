@@ -239,16 +239,14 @@ pub fn networks_serving(from: &Path, skills: &[String]) -> Result<ServedNetworks
             own.push(id.clone());
         }
     }
-    let read = |dir: &Path| -> Result<(Vec<u8>, CheckpointManifest), DiffusionError> {
+    let weights = |dir: &Path| {
         let path = dir.join(WEIGHTS);
-        let weights = std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))?;
-        let mut manifest = read_manifest(dir)?;
-        manifest.served_by.clear();
-        Ok((weights, manifest))
+        std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))
     };
     if !own.is_empty() {
-        let (weights, manifest) = read(from)?;
-        networks.push((weights, manifest, own));
+        let mut single = manifest.clone();
+        single.served_by.clear();
+        networks.push((weights(from)?, single, own));
     }
     for by in &manifest.served_by {
         let wanted: Vec<String> = by
@@ -258,8 +256,8 @@ pub fn networks_serving(from: &Path, skills: &[String]) -> Result<ServedNetworks
             .cloned()
             .collect();
         if !wanted.is_empty() {
-            let (weights, manifest) = read(&from.join(&by.dir))?;
-            networks.push((weights, manifest, wanted));
+            let sub = from.join(&by.dir);
+            networks.push((weights(&sub)?, read_manifest(&sub)?, wanted));
         }
     }
     Ok(ServedNetworks(networks))
@@ -276,7 +274,7 @@ pub fn write_served(
     let mut listed = Vec::with_capacity(networks.0.len());
     for (weights, manifest, skills) in &networks.0 {
         let hash = drom_core::hash::hash_bytes(weights);
-        let relative = format!("{SERVED}/{}", &hash[..hash.len().min(16)]);
+        let relative = format!("{SERVED}/{}", &hash[..16]);
         let sub = dir.join(&relative);
         if read_manifest(&sub).ok().as_ref() != Some(manifest) {
             std::fs::create_dir_all(&sub).map_err(|e| DiffusionError::io(&sub, e))?;

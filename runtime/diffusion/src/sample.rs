@@ -71,12 +71,12 @@ impl DiffusionModel {
         self
     }
 
-    /// The network that samples `skill`: this one, or one serving it in its place.
-    pub fn network_for(&self, skill: &str) -> &DiffusionModel {
+    /// The network that samples `skill` in this one's place, if any.
+    fn serving(&self, skill: &str) -> Option<&DiffusionModel> {
         self.served
             .iter()
             .find(|(_, skills)| skills.iter().any(|s| s == skill))
-            .map_or(self, |(network, _)| network)
+            .map(|(network, _)| network)
     }
 
     /// How many networks answer: 1, plus those serving skills in this one's place.
@@ -140,8 +140,7 @@ impl DiffusionModel {
         seed: u64,
         options: &SampleOptions,
     ) -> Result<Vec<Vec<Waypoint>>, DiffusionError> {
-        let network = self.network_for(skill);
-        if !std::ptr::eq(network, self) {
+        if let Some(network) = self.serving(skill) {
             return network.sample_with(skill, embedding, objects, start, n, seed, options);
         }
         let ddim_steps = options
