@@ -425,13 +425,13 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
     .unwrap();
     let model = home.path().join("models/diffusion/default");
     let tuned = home.path().join("models/diffusion/tuned");
-    let fine_tune = |extra: &[&str]| {
+    let fine_tune_into = |from: &std::path::Path, into: &std::path::Path, extra: &[&str]| {
         let mut args = vec![
             "train",
             "--init-from",
-            model.to_str().unwrap(),
+            from.to_str().unwrap(),
             "--model",
-            tuned.to_str().unwrap(),
+            into.to_str().unwrap(),
             "--epochs",
             "1",
             "--no-replay",
@@ -441,6 +441,7 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
         assert!(out.status.success(), "{}", text(&out.stderr));
         text(&out.stderr)
     };
+    let fine_tune = |extra: &[&str]| fine_tune_into(&model, &tuned, extra);
     let candidates = |model: &std::path::Path, skill: &str| {
         let out = home.path().join("served.json");
         let generate = drom(
@@ -492,27 +493,8 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
     );
     // Relearning every skill from the composite makes one network again, and says so.
     let merged = home.path().join("models/diffusion/merged");
-    let out = drom(
-        home.path(),
-        &skills,
-        &[
-            "train",
-            "--init-from",
-            tuned.to_str().unwrap(),
-            "--model",
-            merged.to_str().unwrap(),
-            "--epochs",
-            "1",
-            "--no-replay",
-            "--relearn-all",
-        ],
-    );
-    assert!(out.status.success(), "{}", text(&out.stderr));
-    assert!(
-        text(&out.stderr).contains("are not kept"),
-        "{}",
-        text(&out.stderr)
-    );
+    let stderr = fine_tune_into(&tuned, &merged, &["--relearn-all"]);
+    assert!(stderr.contains("are not kept"), "{stderr}");
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(merged.join("manifest.json")).unwrap())
             .unwrap();
