@@ -16,7 +16,11 @@ use crate::normalize::Normalizer;
 use crate::sample::DiffusionModel;
 use crate::train::{EpochRecord, ResumeState, StopReason};
 
-pub const CHECKPOINT_FORMAT: u32 = 1;
+/// Format 2 keeps the U-Net's convolution weights as its products take them (see
+/// `channels_last`); format 1 held burn's convolution layouts, and its weights are
+/// rewritten when read (its Adam state is not: it cannot be resumed).
+pub const CHECKPOINT_FORMAT: u32 = 2;
+const FORMAT_BURN_CONVOLUTIONS: u32 = 1;
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CheckpointManifest {
@@ -137,16 +141,67 @@ pub fn read_manifest(dir: &Path) -> Result<CheckpointManifest, DiffusionError> {
     })?;
     let manifest: CheckpointManifest =
         serde_json::from_slice(&bytes).map_err(|e| checkpoint_error(&path, e.to_string()))?;
-    if manifest.format != CHECKPOINT_FORMAT {
+    if manifest.format != CHECKPOINT_FORMAT && manifest.format != FORMAT_BURN_CONVOLUTIONS {
         return Err(checkpoint_error(
             &path,
             format!(
-                "format {} is not {CHECKPOINT_FORMAT}; retrain",
+                "format {} is neither {CHECKPOINT_FORMAT} nor {FORMAT_BURN_CONVOLUTIONS}; retrain",
                 manifest.format
             ),
         ));
     }
     Ok(manifest)
+}
+
+/// Format 1's weights with every convolution in format 2's layout. Its 3-D tensors are
+/// exactly the convolutions: the upsampling ones (`ups.N.up.weight`, burn's `[C_in,
+/// C_out, k]`) become `[k, C_in, C_out]`, the others (`[C_out, C_in, k]`) `[k·C_in, C_out]`.
+fn convolutions_from_format_1(bytes: &[u8]) -> Result<Vec<u8>, String> {
+    use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+    let bad = |e: safetensors::SafeTensorError| format!("reading format-1 weights: {e}");
+    let (_, header) = SafeTensors::read_metadata(bytes).map_err(bad)?;
+    let tensors = SafeTensors::deserialize(bytes).map_err(bad)?;
+    let mut converted: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    let mut kept: Vec<(String, TensorView<'_>)> = Vec::new();
+    for (name, view) in tensors.tensors() {
+        let &[a, b, k] = view.shape() else {
+            kept.push((name, view));
+            continue;
+        };
+        if view.dtype() != Dtype::F32 {
+            return Err(format!("`{name}` is {:?}, not f32", view.dtype()));
+        }
+        let element = |i: usize| &view.data()[4 * i..4 * i + 4];
+        let mut data = Vec::with_capacity(view.data().len());
+        let shape = if name.ends_with(".up.weight") {
+            // [C_in = a, C_out = b, k] → [k, C_in, C_out]
+            for j in 0..k {
+                for c_in in 0..a {
+                    for c_out in 0..b {
+                        data.extend_from_slice(element((c_in * b + c_out) * k + j));
+                    }
+                }
+            }
+            vec![k, a, b]
+        } else {
+            // [C_out = a, C_in = b, k] → [k·C_in, C_out]
+            for j in 0..k {
+                for c_in in 0..b {
+                    for c_out in 0..a {
+                        data.extend_from_slice(element((c_out * b + c_in) * k + j));
+                    }
+                }
+            }
+            vec![k * b, a]
+        };
+        converted.push((name, shape, data));
+    }
+    let mut views = kept;
+    for (name, shape, data) in &converted {
+        let view = TensorView::new(Dtype::F32, shape.clone(), data).map_err(bad)?;
+        views.push((name.clone(), view));
+    }
+    safetensors::tensor::serialize(views, header.metadata().clone()).map_err(bad)
 }
 
 /// The model and its manifest, on `device`.
@@ -157,7 +212,10 @@ pub fn load(
     let manifest = read_manifest(dir)?;
     manifest.config.validate()?;
     let path = dir.join(WEIGHTS);
-    let bytes = std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))?;
+    let mut bytes = std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))?;
+    if manifest.format == FORMAT_BURN_CONVOLUTIONS {
+        bytes = convolutions_from_format_1(&bytes).map_err(|e| checkpoint_error(&path, e))?;
+    }
     let mut model = TemporalUnet::new(&manifest.config.model, device);
     let mut store = SafetensorsStore::from_bytes(Some(bytes));
     let result = model
@@ -313,6 +371,13 @@ pub fn load_resume(
     device: &Device,
 ) -> Result<(ResumeState, CheckpointManifest), DiffusionError> {
     let (model, manifest) = load(dir, device)?;
+    if manifest.format == FORMAT_BURN_CONVOLUTIONS {
+        return Err(checkpoint_error(
+            dir,
+            "its Adam state is format 1, from before the U-Net's convolutions changed layout; \
+             continue from its weights with `--init-from` instead of `--resume`",
+        ));
+    }
     let path = dir.join(OPTIMIZER);
     let optimizer = std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))?;
     let history = std::fs::read_to_string(dir.join(LOSSES))

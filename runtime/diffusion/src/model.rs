@@ -1,5 +1,5 @@
 //! MPD's temporal U-Net (Carvalho et al.) with cross-attention on context tokens at every
-//! level and in the middle: residual temporal blocks (Conv1d → GroupNorm → Mish) with the
+//! level and in the middle: residual temporal blocks (convolution → GroupNorm → Mish) with the
 //! diffusion-step embedding added in each, strided-conv downsampling, transposed-conv
 //! upsampling with skip connections, and a final conv to the waypoint width.
 //!
@@ -7,14 +7,12 @@
 //! (position + yaw as sin/cos, projected, plus a learned slot embedding so the model
 //! knows which role each object plays). Absent objects are masked out of attention.
 
+use crate::channels_last::{self, TapConv, TapConvTranspose};
 use crate::config::UnetConfig;
 use crate::parallel;
 use burn::module::Param;
 use burn::nn::attention::{CrossAttention, CrossAttentionConfig};
-use burn::nn::conv::{Conv1d, Conv1dConfig, ConvTranspose1d, ConvTranspose1dConfig};
-use burn::nn::{
-    GroupNorm, GroupNormConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig1d,
-};
+use burn::nn::{GroupNorm, GroupNormConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig};
 use burn::prelude::*;
 
 /// Mish, `x·tanh(softplus(x))`, with one exponential: `tanh(ln(1 + eˣ)) = n / (n + 2)` with
@@ -43,23 +41,21 @@ pub struct Conditioning {
 
 #[derive(Module, Debug)]
 struct ConvBlock {
-    conv: Conv1d,
+    conv: TapConv,
     norm: GroupNorm,
 }
 
 impl ConvBlock {
     fn new(c_in: usize, c_out: usize, kernel: usize, groups: usize, device: &Device) -> Self {
-        let pad = kernel / 2;
         ConvBlock {
-            conv: Conv1dConfig::new(c_in, c_out, kernel)
-                .with_padding(PaddingConfig1d::Explicit(pad, pad))
-                .init(device),
+            conv: TapConv::same(c_in, c_out, kernel, device),
             norm: GroupNormConfig::new(groups, c_out).init(device),
         }
     }
 
+    /// `x: [B, T, C_in]` → `[B, T, C_out]`.
     fn forward(&self, x: Tensor<3>) -> Tensor<3> {
-        mish(self.norm.forward(self.conv.forward(x)))
+        mish(channels_last::group_norm(&self.norm, self.conv.forward(x)))
     }
 }
 
@@ -68,7 +64,7 @@ struct ResidualBlock {
     block1: ConvBlock,
     block2: ConvBlock,
     time: Linear,
-    residual: Option<Conv1d>,
+    residual: Option<TapConv>,
 }
 
 impl ResidualBlock {
@@ -77,13 +73,13 @@ impl ResidualBlock {
             block1: ConvBlock::new(c_in, c_out, cfg.kernel_size, cfg.norm_groups, device),
             block2: ConvBlock::new(c_out, c_out, cfg.kernel_size, cfg.norm_groups, device),
             time: LinearConfig::new(time_dim, c_out).init(device),
-            residual: (c_in != c_out).then(|| Conv1dConfig::new(c_in, c_out, 1).init(device)),
+            residual: (c_in != c_out).then(|| TapConv::same(c_in, c_out, 1, device)),
         }
     }
 
-    /// `x: [B, C_in, T]`, `time: [B, time_dim]` (already through Mish).
+    /// `x: [B, T, C_in]`, `time: [B, time_dim]` (already through Mish).
     fn forward(&self, x: Tensor<3>, time: Tensor<2>) -> Tensor<3> {
-        let h = self.block1.forward(x.clone()) + self.time.forward(time).unsqueeze_dim::<3>(2);
+        let h = self.block1.forward(x.clone()) + self.time.forward(time).unsqueeze_dim::<3>(1);
         let h = self.block2.forward(h);
         let skip = match &self.residual {
             Some(conv) => conv.forward(x),
@@ -116,12 +112,12 @@ impl ContextAttention {
         }
     }
 
+    /// `x: [B, T, C]`.
     fn forward(&self, x: Tensor<3>, context: Tensor<3>, mask: Tensor<2, Bool>) -> Tensor<3> {
-        let h = x.swap_dims(1, 2);
         let attended = self
             .attention
-            .forward(self.norm.forward(h.clone()), context, Some(mask));
-        (h + attended).swap_dims(1, 2)
+            .forward(self.norm.forward(x.clone()), context, Some(mask));
+        x + attended
     }
 }
 
@@ -130,7 +126,7 @@ struct DownLevel {
     res1: ResidualBlock,
     res2: ResidualBlock,
     attention: ContextAttention,
-    down: Option<Conv1d>,
+    down: Option<TapConv>,
 }
 
 #[derive(Module, Debug)]
@@ -138,7 +134,7 @@ struct UpLevel {
     res1: ResidualBlock,
     res2: ResidualBlock,
     attention: ContextAttention,
-    up: ConvTranspose1d,
+    up: TapConvTranspose,
 }
 
 #[derive(Module, Debug)]
@@ -156,7 +152,7 @@ pub struct TemporalUnet {
     mid2: ResidualBlock,
     ups: Vec<UpLevel>,
     final_block: ConvBlock,
-    final_conv: Conv1d,
+    final_conv: TapConv,
 }
 
 impl TemporalUnet {
@@ -173,12 +169,7 @@ impl TemporalUnet {
                 res1: ResidualBlock::new(c_prev, c, time_dim, cfg, device),
                 res2: ResidualBlock::new(c, c, time_dim, cfg, device),
                 attention: ContextAttention::new(c, cfg, device),
-                down: (!last).then(|| {
-                    Conv1dConfig::new(c, c, 3)
-                        .with_stride(2)
-                        .with_padding(PaddingConfig1d::Explicit(1, 1))
-                        .init(device)
-                }),
+                down: (!last).then(|| TapConv::down(c, device)),
             });
             c_prev = c;
         }
@@ -192,10 +183,7 @@ impl TemporalUnet {
                 res1: ResidualBlock::new(c_out * 2, c_in, time_dim, cfg, device),
                 res2: ResidualBlock::new(c_in, c_in, time_dim, cfg, device),
                 attention: ContextAttention::new(c_in, cfg, device),
-                up: ConvTranspose1dConfig::new([c_in, c_in], 4)
-                    .with_stride(2)
-                    .with_padding(1)
-                    .init(device),
+                up: TapConvTranspose::up(c_in, device),
             });
         }
         let token_type = Tensor::<2>::random(
@@ -222,7 +210,7 @@ impl TemporalUnet {
                 cfg.norm_groups,
                 device,
             ),
-            final_conv: Conv1dConfig::new(channels[0], cfg.state_dim, 1).init(device),
+            final_conv: TapConv::same(channels[0], cfg.state_dim, 1, device),
         }
     }
 
@@ -294,7 +282,8 @@ impl TemporalUnet {
             .time_out
             .forward(mish(self.time_in.forward(t_embedding)));
         let time = mish(time);
-        let mut h = x.swap_dims(1, 2);
+        // Channels-last throughout (`[B, T, C]`, as the waypoints come): see `channels_last`.
+        let mut h = x;
         let mut skips = Vec::with_capacity(self.downs.len());
         for (i, level) in self.downs.iter().enumerate() {
             h = level.res1.forward(h, time.clone());
@@ -312,15 +301,14 @@ impl TemporalUnet {
         h = self.mid2.forward(h, time.clone());
         for level in &self.ups {
             if let Some(skip) = skips.pop() {
-                h = Tensor::cat(vec![h, skip], 1);
+                h = Tensor::cat(vec![h, skip], 2);
             }
             h = level.res1.forward(h, time.clone());
             h = level.res2.forward(h, time.clone());
             h = level.attention.forward(h, context.clone(), mask.clone());
             h = level.up.forward(h);
         }
-        let out = self.final_conv.forward(self.final_block.forward(h));
-        out.swap_dims(1, 2)
+        self.final_conv.forward(self.final_block.forward(h))
     }
 
     pub fn parameter_count(&self) -> usize {

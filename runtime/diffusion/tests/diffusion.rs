@@ -454,6 +454,102 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     assert_eq!(a, c);
 }
 
+/// How many taps a format-2 convolution weight `[taps·C_in, C_out]` named `name` has, if
+/// it is one (the U-Net's other 2-D weights are its linear layers').
+fn convolution_taps(name: &str, kernel: usize) -> Option<usize> {
+    if name.ends_with("final_conv.weight") || name.ends_with(".residual.weight") {
+        Some(1)
+    } else if name.ends_with(".down.weight") {
+        Some(3)
+    } else if name.ends_with(".conv.weight") {
+        Some(kernel)
+    } else {
+        None
+    }
+}
+
+/// Rewrites a format-2 checkpoint as format 1 wrote it: burn's convolution layouts,
+/// `[C_out, C_in, k]` and, for the upsampling ones, `[C_in, C_out, k]`.
+fn make_format_1(dir: &std::path::Path, kernel: usize) {
+    let path = dir.join("model.safetensors");
+    let bytes = std::fs::read(&path).unwrap();
+    let tensors = safetensors::SafeTensors::deserialize(&bytes).unwrap();
+    let mut legacy: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    for (name, view) in tensors.tensors() {
+        let values: Vec<f32> = view
+            .data()
+            .chunks(4)
+            .map(|b| f32::from_le_bytes(b.try_into().unwrap()))
+            .collect();
+        let shape = view.shape().to_vec();
+        let burn_layout = if let &[k, c_in, c_out] = shape.as_slice() {
+            Some(
+                Tensor::<3>::from_data(
+                    TensorData::new(values.clone(), [k, c_in, c_out]),
+                    &device(),
+                )
+                .permute([1, 2, 0]),
+            )
+        } else {
+            convolution_taps(&name, kernel).map(|taps| {
+                let (rows, c_out) = (shape[0], shape[1]);
+                Tensor::<3>::from_data(
+                    TensorData::new(values.clone(), [taps, rows / taps, c_out]),
+                    &device(),
+                )
+                .permute([2, 1, 0])
+            })
+        };
+        let (shape, values) = match burn_layout {
+            Some(t) => (
+                t.dims().to_vec(),
+                t.into_data().try_to_vec::<f32>().unwrap(),
+            ),
+            None => (shape, values),
+        };
+        let data = values.iter().flat_map(|v| v.to_le_bytes()).collect();
+        legacy.push((name, shape, data));
+    }
+    let views = legacy.iter().map(|(name, shape, data)| {
+        let view = safetensors::tensor::TensorView::new(
+            safetensors::tensor::Dtype::F32,
+            shape.clone(),
+            data,
+        );
+        (name.clone(), view.unwrap())
+    });
+    std::fs::write(&path, safetensors::tensor::serialize(views, None).unwrap()).unwrap();
+    let manifest_path = dir.join("manifest.json");
+    let mut manifest: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(&manifest_path).unwrap()).unwrap();
+    manifest["format"] = serde_json::json!(1);
+    std::fs::write(&manifest_path, serde_json::to_vec(&manifest).unwrap()).unwrap();
+}
+
+#[test]
+fn a_format_1_checkpoint_loads_as_it_was_and_says_it_cannot_be_resumed() {
+    let set = training_set(4);
+    let config = Config::tiny();
+    device().seed(11);
+    let network = TemporalUnet::new(&config.model, &device());
+    let dir = tempfile::tempdir().unwrap();
+    checkpoint::save(dir.path(), &network, &[], &[], &manifest_for(&set, &config)).unwrap();
+    make_format_1(dir.path(), config.model.kernel_size);
+
+    let (loaded, manifest) = checkpoint::load(dir.path(), &device()).unwrap();
+    assert_eq!(manifest.format, 1);
+    let objects = [0.1, 0.2, 0.3, 0.0, 1.0, -0.2, 0.1, 0.0, 0.6, 0.8];
+    assert_eq!(
+        denoiser_outputs(&loaded, &embedding(3), objects, [false, true]),
+        denoiser_outputs(&network, &embedding(3), objects, [false, true])
+    );
+    let err = checkpoint::load_resume(dir.path(), &device())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(err.contains("--init-from"), "{err}");
+}
+
 /// The denoiser's outputs for one skill's conditioning on fixed noisy inputs.
 fn denoiser_outputs(
     model: &TemporalUnet,
