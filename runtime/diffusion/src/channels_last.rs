@@ -256,6 +256,97 @@ mod tests {
         assert!(g < 1e-4, "{g}");
     }
 
+    /// The largest difference between two tensors of one shape.
+    fn difference<const D: usize>(a: Tensor<D>, b: Tensor<D>) -> f32 {
+        assert_eq!(a.dims(), b.dims());
+        (a - b).abs().max().into_scalar()
+    }
+
+    /// `x` twice, as two leaves that collect gradients of their own.
+    fn two_leaves(shape: [usize; 3], device: &Device) -> (Tensor<3>, Tensor<3>) {
+        let data = random(shape, device).into_data();
+        let leaf = || Tensor::<3>::from_data(data.clone(), device).require_grad();
+        (leaf(), leaf())
+    }
+
+    #[test]
+    fn gradients_match_burns() {
+        let device = Device::flex().autodiff();
+        device.seed(9);
+        let (b, t, c_in, c_out) = (2, 8, 6, 10);
+        let probe = random([b, t, c_out], &device);
+        let convs = [
+            (
+                Conv1dConfig::new(c_in, c_out, 5)
+                    .with_padding(PaddingConfig1d::Explicit(2, 2))
+                    .init(&device),
+                1,
+            ),
+            (
+                Conv1dConfig::new(c_in, c_out, 3)
+                    .with_stride(2)
+                    .with_padding(PaddingConfig1d::Explicit(1, 1))
+                    .init(&device),
+                2,
+            ),
+        ];
+        for (conv, stride) in convs {
+            let ours = TapConv::from_burn(&conv, stride);
+            let probe = probe.clone().narrow(1, 0, t / stride);
+            let (x_ours, x_burns) = two_leaves([b, t, c_in], &device);
+            let grads_ours = (ours.forward(x_ours.clone()) * probe.clone())
+                .sum()
+                .backward();
+            let out_burns = conv
+                .forward(x_burns.clone().swap_dims(1, 2))
+                .swap_dims(1, 2);
+            let grads_burns = (out_burns * probe).sum().backward();
+            let input = difference(
+                x_ours.grad(&grads_ours).unwrap(),
+                x_burns.grad(&grads_burns).unwrap(),
+            );
+            let weight = difference(
+                ours.weight.val().grad(&grads_ours).unwrap(),
+                conv_matrix(conv.weight.val().grad(&grads_burns).unwrap()),
+            );
+            let bias = difference(
+                ours.bias.as_ref().unwrap().val().grad(&grads_ours).unwrap(),
+                conv.bias
+                    .as_ref()
+                    .unwrap()
+                    .val()
+                    .grad(&grads_burns)
+                    .unwrap(),
+            );
+            assert!(
+                input.max(weight).max(bias) < 1e-4,
+                "stride {stride}: {input} {weight} {bias}"
+            );
+        }
+
+        let up = ConvTranspose1dConfig::new([c_in, c_out], 4)
+            .with_stride(2)
+            .with_padding(1)
+            .init(&device);
+        let ours = TapConvTranspose::from_burn(&up);
+        let probe = random([b, 2 * t, c_out], &device);
+        let (x_ours, x_burns) = two_leaves([b, t, c_in], &device);
+        let grads_ours = (ours.forward(x_ours.clone()) * probe.clone())
+            .sum()
+            .backward();
+        let out_burns = up.forward(x_burns.clone().swap_dims(1, 2)).swap_dims(1, 2);
+        let grads_burns = (out_burns * probe).sum().backward();
+        let input = difference(
+            x_ours.grad(&grads_ours).unwrap(),
+            x_burns.grad(&grads_burns).unwrap(),
+        );
+        let weight = difference(
+            ours.weight.val().grad(&grads_ours).unwrap(),
+            transpose_taps(up.weight.val().grad(&grads_burns).unwrap()),
+        );
+        assert!(input.max(weight) < 1e-4, "transposed: {input} {weight}");
+    }
+
     #[test]
     fn group_norm_matches_burns() {
         let device = Device::flex();
