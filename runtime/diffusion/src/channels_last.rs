@@ -201,6 +201,7 @@ mod tests {
 
     use super::*;
     use burn::nn::GroupNormConfig;
+    use burn::tensor::Gradients;
 
     fn random(shape: [usize; 3], device: &Device) -> Tensor<3> {
         Tensor::<3>::random(shape, burn::tensor::Distribution::Normal(0.0, 1.0), device)
@@ -262,11 +263,26 @@ mod tests {
         (a - b).abs().max().into_scalar()
     }
 
-    /// `x` twice, as two leaves that collect gradients of their own.
-    fn two_leaves(shape: [usize; 3], device: &Device) -> (Tensor<3>, Tensor<3>) {
-        let data = random(shape, device).into_data();
-        let leaf = || Tensor::<3>::from_data(data.clone(), device).require_grad();
-        (leaf(), leaf())
+    /// Backward passes of `probe · ours(x)` and of the same through burn's `burns` (on
+    /// `[B, C, T]`) from one input, and the largest gap between their input gradients.
+    fn backward_both(
+        x_shape: [usize; 3],
+        probe: Tensor<3>,
+        ours: impl Fn(Tensor<3>) -> Tensor<3>,
+        burns: impl Fn(Tensor<3>) -> Tensor<3>,
+    ) -> (f32, Gradients, Gradients) {
+        let device = probe.device();
+        let data = random(x_shape, &device).into_data();
+        let leaf = || Tensor::<3>::from_data(data.clone(), &device).require_grad();
+        let (x_ours, x_burns) = (leaf(), leaf());
+        let grads_ours = (ours(x_ours.clone()) * probe.clone()).sum().backward();
+        let out_burns = burns(x_burns.clone().swap_dims(1, 2)).swap_dims(1, 2);
+        let grads_burns = (out_burns * probe).sum().backward();
+        let input = difference(
+            x_ours.grad(&grads_ours).unwrap(),
+            x_burns.grad(&grads_burns).unwrap(),
+        );
+        (input, grads_ours, grads_burns)
     }
 
     #[test]
@@ -274,7 +290,6 @@ mod tests {
         let device = Device::flex().autodiff();
         device.seed(9);
         let (b, t, c_in, c_out) = (2, 8, 6, 10);
-        let probe = random([b, t, c_out], &device);
         let convs = [
             (
                 Conv1dConfig::new(c_in, c_out, 5)
@@ -292,31 +307,23 @@ mod tests {
         ];
         for (conv, stride) in convs {
             let ours = TapConv::from_burn(&conv, stride);
-            let probe = probe.clone().narrow(1, 0, t / stride);
-            let (x_ours, x_burns) = two_leaves([b, t, c_in], &device);
-            let grads_ours = (ours.forward(x_ours.clone()) * probe.clone())
-                .sum()
-                .backward();
-            let out_burns = conv
-                .forward(x_burns.clone().swap_dims(1, 2))
-                .swap_dims(1, 2);
-            let grads_burns = (out_burns * probe).sum().backward();
-            let input = difference(
-                x_ours.grad(&grads_ours).unwrap(),
-                x_burns.grad(&grads_burns).unwrap(),
+            let probe = random([b, t / stride, c_out], &device);
+            let (input, grads_ours, grads_burns) = backward_both(
+                [b, t, c_in],
+                probe,
+                |x| ours.forward(x),
+                |x| conv.forward(x),
             );
             let weight = difference(
                 ours.weight.val().grad(&grads_ours).unwrap(),
                 conv_matrix(conv.weight.val().grad(&grads_burns).unwrap()),
             );
+            let bias_gradient = |bias: &Option<Param<Tensor<1>>>, grads: &Gradients| {
+                bias.as_ref().unwrap().val().grad(grads).unwrap()
+            };
             let bias = difference(
-                ours.bias.as_ref().unwrap().val().grad(&grads_ours).unwrap(),
-                conv.bias
-                    .as_ref()
-                    .unwrap()
-                    .val()
-                    .grad(&grads_burns)
-                    .unwrap(),
+                bias_gradient(&ours.bias, &grads_ours),
+                bias_gradient(&conv.bias, &grads_burns),
             );
             assert!(
                 input.max(weight).max(bias) < 1e-4,
@@ -329,16 +336,11 @@ mod tests {
             .with_padding(1)
             .init(&device);
         let ours = TapConvTranspose::from_burn(&up);
-        let probe = random([b, 2 * t, c_out], &device);
-        let (x_ours, x_burns) = two_leaves([b, t, c_in], &device);
-        let grads_ours = (ours.forward(x_ours.clone()) * probe.clone())
-            .sum()
-            .backward();
-        let out_burns = up.forward(x_burns.clone().swap_dims(1, 2)).swap_dims(1, 2);
-        let grads_burns = (out_burns * probe).sum().backward();
-        let input = difference(
-            x_ours.grad(&grads_ours).unwrap(),
-            x_burns.grad(&grads_burns).unwrap(),
+        let (input, grads_ours, grads_burns) = backward_both(
+            [b, t, c_in],
+            random([b, 2 * t, c_out], &device),
+            |x| ours.forward(x),
+            |x| up.forward(x),
         );
         let weight = difference(
             ours.weight.val().grad(&grads_ours).unwrap(),

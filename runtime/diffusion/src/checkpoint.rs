@@ -172,27 +172,25 @@ fn convolutions_from_format_1(bytes: &[u8]) -> Result<Vec<u8>, String> {
             return Err(format!("`{name}` is {:?}, not f32", view.dtype()));
         }
         let element = |i: usize| &view.data()[4 * i..4 * i + 4];
-        let mut data = Vec::with_capacity(view.data().len());
-        let shape = if name.ends_with(".up.weight") {
-            // [C_in = a, C_out = b, k] → [k, C_in, C_out]
-            for j in 0..k {
-                for c_in in 0..a {
-                    for c_out in 0..b {
-                        data.extend_from_slice(element((c_in * b + c_out) * k + j));
-                    }
-                }
-            }
-            vec![k, a, b]
+        // burn's index of the pair (input i, output o); its k taps follow one another.
+        let (up, c_in, c_out) = if name.ends_with(".up.weight") {
+            (true, a, b) // [C_in, C_out, k]
         } else {
-            // [C_out = a, C_in = b, k] → [k·C_in, C_out]
-            for j in 0..k {
-                for c_in in 0..b {
-                    for c_out in 0..a {
-                        data.extend_from_slice(element((c_out * b + c_in) * k + j));
-                    }
+            (false, b, a) // [C_out, C_in, k]
+        };
+        let burn_index = |i: usize, o: usize| if up { i * c_out + o } else { o * c_in + i };
+        let mut data = Vec::with_capacity(view.data().len());
+        for j in 0..k {
+            for i in 0..c_in {
+                for o in 0..c_out {
+                    data.extend_from_slice(element(burn_index(i, o) * k + j));
                 }
             }
-            vec![k * b, a]
+        }
+        let shape = if up {
+            vec![k, c_in, c_out]
+        } else {
+            vec![k * c_in, c_out]
         };
         converted.push((name, shape, data));
     }
@@ -210,6 +208,16 @@ pub fn load(
     device: &Device,
 ) -> Result<(TemporalUnet, CheckpointManifest), DiffusionError> {
     let manifest = read_manifest(dir)?;
+    let model = load_weights(dir, &manifest, device)?;
+    Ok((model, manifest))
+}
+
+/// The weights in `dir`, which `manifest` describes, on `device`.
+fn load_weights(
+    dir: &Path,
+    manifest: &CheckpointManifest,
+    device: &Device,
+) -> Result<TemporalUnet, DiffusionError> {
     manifest.config.validate()?;
     let path = dir.join(WEIGHTS);
     let mut bytes = std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))?;
@@ -231,7 +239,7 @@ pub fn load(
             ),
         ));
     }
-    Ok((model, manifest))
+    Ok(model)
 }
 
 /// The checkpoint in `dir` ready to sample, with the networks that serve some of its
@@ -370,7 +378,7 @@ pub fn load_resume(
     dir: &Path,
     device: &Device,
 ) -> Result<(ResumeState, CheckpointManifest), DiffusionError> {
-    let (model, manifest) = load(dir, device)?;
+    let manifest = read_manifest(dir)?;
     if manifest.format == FORMAT_BURN_CONVOLUTIONS {
         return Err(checkpoint_error(
             dir,
@@ -378,6 +386,7 @@ pub fn load_resume(
              continue from its weights with `--init-from` instead of `--resume`",
         ));
     }
+    let model = load_weights(dir, &manifest, device)?;
     let path = dir.join(OPTIMIZER);
     let optimizer = std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))?;
     let history = std::fs::read_to_string(dir.join(LOSSES))
