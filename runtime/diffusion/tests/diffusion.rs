@@ -548,6 +548,23 @@ fn a_format_1_checkpoint_loads_as_it_was_and_says_it_cannot_be_resumed() {
         .unwrap()
         .to_string();
     assert!(err.contains("--init-from"), "{err}");
+
+    // A format this build does not know is named, with what to do.
+    let manifest_path = dir.path().join("manifest.json");
+    let text = std::fs::read_to_string(&manifest_path).unwrap();
+    std::fs::write(
+        &manifest_path,
+        text.replace("\"format\":1", "\"format\":99"),
+    )
+    .unwrap();
+    let err = checkpoint::load(dir.path(), &device())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("manifest.json") && err.contains("format 99") && err.contains("retrain"),
+        "{err}"
+    );
 }
 
 /// The denoiser's outputs for one skill's conditioning on fixed noisy inputs.
