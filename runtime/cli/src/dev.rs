@@ -608,6 +608,7 @@ impl Session {
                     replay,
                     init_from: Some(model.clone()),
                     learning_rate,
+                    ema_decay: None,
                     known: crate::diffusion::Known::Served,
                 };
                 let result = crate::diffusion::run_training(

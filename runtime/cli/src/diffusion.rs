@@ -92,6 +92,10 @@ pub struct TrainArgs {
     /// Peak learning rate (overrides the config or the resumed run's).
     #[arg(long, value_parser = parse_learning_rate)]
     learning_rate: Option<f64>,
+    /// Decay per step of the moving average of the weights that is kept and sampled
+    /// (overrides the config or the resumed run's; default 0.999, 0 keeps the raw weights).
+    #[arg(long, value_name = "DECAY", value_parser = parse_ema_decay)]
+    ema_decay: Option<f64>,
     /// With `--init-from`: every skill learns from its data again. By default the skills
     /// unchanged since that checkpoint keep what it does (only new or changed skills learn
     /// from their data), so a fine-tune for one new skill does not move the others.
@@ -197,6 +201,15 @@ fn distil_known_skills(set: &TrainingSet, kept: Vec<bool>, from: &Path) -> Keep 
 }
 
 /// A learning rate: a finite number above zero.
+pub fn parse_ema_decay(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(decay) if (0.0..1.0).contains(&decay) => Ok(decay),
+        _ => Err(format!(
+            "`{text}` is not a decay (a number in [0, 1), e.g. 0.999; 0 turns the average off)"
+        )),
+    }
+}
+
 pub fn parse_learning_rate(text: &str) -> Result<f64, String> {
     match text.trim().parse::<f64>() {
         Ok(rate) if rate.is_finite() && rate > 0.0 => Ok(rate),
@@ -327,6 +340,8 @@ pub struct TrainJob {
     pub replay: bool,
     pub init_from: Option<PathBuf>,
     pub learning_rate: Option<f64>,
+    /// Overrides `train.ema_decay`; 0 turns the average off.
+    pub ema_decay: Option<f64>,
     /// With `init_from`: what becomes of the skills unchanged since that checkpoint.
     pub known: Known,
 }
@@ -353,6 +368,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         replay: !args.no_replay,
         init_from: args.init_from.clone(),
         learning_rate: args.learning_rate,
+        ema_decay: args.ema_decay,
         known: if args.relearn_all {
             Known::Relearned
         } else if args.one_network {
@@ -558,6 +574,9 @@ pub fn run_training(
     if let Some(rate) = job.learning_rate {
         config.train.learning_rate = rate;
     }
+    if let Some(decay) = job.ema_decay {
+        config.train.ema_decay = (decay > 0.0).then_some(decay);
+    }
     let conditioning = skill_conditioning(&loaded.skills.skills)?;
     let (init, normalizer) = init.unzip();
     let set = TrainingSet::with_normalizer(&dataset, &manifest, conditioning, normalizer)?;
@@ -638,6 +657,7 @@ pub fn run_training(
     checkpoint::save(
         &dir,
         &outcome.model,
+        outcome.training.as_ref(),
         &outcome.optimizer,
         &outcome.history,
         &ckpt,

@@ -1,6 +1,8 @@
-//! Checkpoints: `model.safetensors` (weights), `optimizer.bin` (Adam state, for
-//! `--resume`), `loss.csv`, and `manifest.json` written last, so a directory with a
-//! manifest is always a complete checkpoint. Every file is written atomically.
+//! Checkpoints: `model.safetensors` (the weights sampled), `optimizer.bin` (Adam state, for
+//! `--resume`), `training.safetensors` (the raw weights `--resume` continues from, where
+//! the sampled ones are their moving average), `loss.csv`, and `manifest.json` written
+//! last, so a directory with a manifest is always a complete checkpoint. Every file is
+//! written atomically.
 
 use std::path::{Path, PathBuf};
 
@@ -56,6 +58,7 @@ pub struct ServedBy {
 
 const MANIFEST: &str = "manifest.json";
 const WEIGHTS: &str = "model.safetensors";
+const TRAINING_WEIGHTS: &str = "training.safetensors";
 const OPTIMIZER: &str = "optimizer.bin";
 const LOSSES: &str = "loss.csv";
 const SERVED: &str = "served";
@@ -74,28 +77,42 @@ fn checkpoint_error(path: &Path, reason: impl Into<String>) -> DiffusionError {
     }
 }
 
+/// Writes a checkpoint: `model` is sampled, `training` (when training kept a moving
+/// average apart from its raw weights) is what `--resume` continues from.
 pub fn save(
     dir: &Path,
     model: &TemporalUnet,
+    training: Option<&TemporalUnet>,
     optimizer: &[u8],
     history: &[EpochRecord],
     manifest: &CheckpointManifest,
 ) -> Result<(), DiffusionError> {
     std::fs::create_dir_all(dir).map_err(|e| DiffusionError::io(dir, e))?;
-    let mut store = SafetensorsStore::from_bytes(None);
-    model
-        .save_into(&mut store)
-        .map_err(|e| checkpoint_error(dir, format!("serialising the weights: {e:?}")))?;
-    let weights = store
-        .get_bytes()
-        .map_err(|e| checkpoint_error(dir, format!("serialising the weights: {e:?}")))?;
-    write(dir.join(WEIGHTS), &weights)?;
+    write(dir.join(WEIGHTS), &weights_bytes(dir, model)?)?;
+    let training_path = dir.join(TRAINING_WEIGHTS);
+    match training {
+        Some(raw) => write(training_path, &weights_bytes(dir, raw)?)?,
+        // An earlier run's raw weights must not outlive it.
+        None if training_path.exists() => std::fs::remove_file(&training_path)
+            .map_err(|e| DiffusionError::io(&training_path, e))?,
+        None => {}
+    }
     write(dir.join(OPTIMIZER), optimizer)?;
     write(dir.join(LOSSES), loss_csv(history).as_bytes())?;
     let json =
         serde_json::to_vec_pretty(manifest).map_err(|e| checkpoint_error(dir, e.to_string()))?;
     write(dir.join(MANIFEST), &json)?;
     prune_served(dir, manifest)
+}
+
+fn weights_bytes(dir: &Path, model: &TemporalUnet) -> Result<Vec<u8>, DiffusionError> {
+    let mut store = SafetensorsStore::from_bytes(None);
+    model
+        .save_into(&mut store)
+        .map_err(|e| checkpoint_error(dir, format!("serialising the weights: {e:?}")))?;
+    store
+        .get_bytes()
+        .map_err(|e| checkpoint_error(dir, format!("serialising the weights: {e:?}")))
 }
 
 pub fn loss_csv(history: &[EpochRecord]) -> String {
@@ -208,18 +225,19 @@ pub fn load(
     device: &Device,
 ) -> Result<(TemporalUnet, CheckpointManifest), DiffusionError> {
     let manifest = read_manifest(dir)?;
-    let model = load_weights(dir, &manifest, device)?;
+    let model = load_weights(dir, WEIGHTS, &manifest, device)?;
     Ok((model, manifest))
 }
 
-/// The weights in `dir`, which `manifest` describes, on `device`.
+/// The weights in `dir`'s `file`, which `manifest` describes, on `device`.
 fn load_weights(
     dir: &Path,
+    file: &str,
     manifest: &CheckpointManifest,
     device: &Device,
 ) -> Result<TemporalUnet, DiffusionError> {
     manifest.config.validate()?;
-    let path = dir.join(WEIGHTS);
+    let path = dir.join(file);
     let mut bytes = std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))?;
     if manifest.format == FORMAT_BURN_CONVOLUTIONS {
         bytes = convolutions_from_format_1(&bytes).map_err(|e| checkpoint_error(&path, e))?;
@@ -386,7 +404,13 @@ pub fn load_resume(
              continue from its weights with `--init-from` instead of `--resume`",
         ));
     }
-    let model = load_weights(dir, &manifest, device)?;
+    let sampled = load_weights(dir, WEIGHTS, &manifest, device)?;
+    let (model, average) = if dir.join(TRAINING_WEIGHTS).exists() {
+        let raw = load_weights(dir, TRAINING_WEIGHTS, &manifest, device)?;
+        (raw, Some(sampled))
+    } else {
+        (sampled, None)
+    };
     let path = dir.join(OPTIMIZER);
     let optimizer = std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))?;
     let history = std::fs::read_to_string(dir.join(LOSSES))
@@ -395,6 +419,7 @@ pub fn load_resume(
     Ok((
         ResumeState {
             model,
+            average,
             optimizer,
             history,
         },

@@ -97,6 +97,11 @@ pub struct TrainConfig {
     /// Gradient-norm clipping; `None` disables it.
     pub grad_clip: Option<f64>,
     pub seed: u64,
+    /// Decay per step of the moving average of the weights that is validated, kept and
+    /// sampled (see `average`); `None` keeps the raw weights. Absent from checkpoints
+    /// trained before the average existed, which therefore resume without it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ema_decay: Option<f64>,
 }
 
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -224,6 +229,7 @@ impl TrainConfig {
             description_probability: 0.2,
             grad_clip: Some(1.0),
             seed: 0,
+            ema_decay: Some(0.999),
         }
     }
 
@@ -267,6 +273,11 @@ impl TrainConfig {
                 self.validation_fraction
             )));
         }
+        if let Some(decay) = self.ema_decay.filter(|d| !(0.0..1.0).contains(d)) {
+            return Err(DiffusionError::Config(format!(
+                "train.ema_decay {decay} must be in [0, 1)"
+            )));
+        }
         Ok(())
     }
 }
@@ -294,6 +305,8 @@ impl Config {
                 lr_schedule: LrSchedule::Constant,
                 epochs: 1,
                 validation_fraction: 0.0,
+                // A few hundred steps are too few for an average to settle.
+                ema_decay: None,
                 ..TrainConfig::fast()
             },
         }

@@ -5,6 +5,7 @@
 //! Library code names no backend: the caller passes a burn [`Device`](burn::prelude::Device)
 //! (CPU `flex` by default, `wgpu` behind the `wgpu` feature).
 
+mod average;
 mod channels_last;
 pub mod checkpoint;
 pub mod config;

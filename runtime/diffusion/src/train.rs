@@ -14,6 +14,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use crate::DiffusionError;
+use crate::average::WeightAverage;
 use crate::config::{Config, Prediction};
 use crate::data::TrainingSet;
 use crate::model::{Conditioning, OBJECT_FEATURES, TemporalUnet, timestep_embedding};
@@ -45,7 +46,11 @@ impl TrainObserver for Quiet {}
 
 /// State a run continues from (`drom train --resume`).
 pub struct ResumeState {
+    /// The weights training continues from.
     pub model: TemporalUnet,
+    /// The run's moving average of the weights, where it kept one apart from `model`;
+    /// otherwise an average starts from `model`.
+    pub average: Option<TemporalUnet>,
     pub optimizer: Vec<u8>,
     pub history: Vec<EpochRecord>,
 }
@@ -102,8 +107,11 @@ pub enum StopReason {
 }
 
 pub struct TrainOutcome {
-    /// The weights with the best validation loss (or the last, without validation).
+    /// The weights to sample: those with the best validation loss (or the last, without
+    /// validation), averaged over the last steps when `train.ema_decay` is set.
     pub model: TemporalUnet,
+    /// With an average: the last raw weights, which a resumed run continues from.
+    pub training: Option<TemporalUnet>,
     pub optimizer: Vec<u8>,
     pub history: Vec<EpochRecord>,
     pub stop: StopReason,
@@ -296,7 +304,7 @@ pub fn train(
             .collect()
     };
 
-    let (mut model, mut optimizer, mut history) = match options.resume {
+    let (mut model, mut optimizer, mut history, average_start) = match options.resume {
         Some(state) => {
             let optimizer = adam(train_cfg)
                 .from_bytes(burn::tensor::Bytes::from_bytes_vec(state.optimizer))
@@ -304,7 +312,12 @@ pub fn train(
                     path: "optimizer.bin".into(),
                     reason: format!("cannot restore the optimiser state: {e:?}"),
                 })?;
-            (state.model.fork(&device).train(), optimizer, state.history)
+            (
+                state.model.fork(&device).train(),
+                optimizer,
+                state.history,
+                state.average,
+            )
         }
         None => (
             match options.init {
@@ -317,8 +330,12 @@ pub fn train(
             },
             adam(train_cfg),
             Vec::new(),
+            None,
         ),
     };
+    let mut average = train_cfg
+        .ema_decay
+        .map(|decay| WeightAverage::new(average_start.as_ref().unwrap_or(&model), decay));
     let parameters = model.parameter_count();
     let first_epoch = history.last().map_or(0, |r| r.epoch + 1);
     // A resumed run's records continue the earlier run's clock.
@@ -358,6 +375,9 @@ pub fn train(
             let progress = progress(step, planned_total, started.elapsed(), options.time_budget);
             lr = train_cfg.lr_at(step, progress);
             model = optimizer.step(lr, model, grads);
+            if let Some(average) = &mut average {
+                average.update(&model)?;
+            }
             step += 1;
             loss_sum += f64::from(value);
             loss_count += 1;
@@ -367,6 +387,7 @@ pub fn train(
                 break;
             }
         }
+        let sampled = average.as_ref().map_or(&model, WeightAverage::model);
         record_epoch(
             &mut history,
             observer,
@@ -375,12 +396,12 @@ pub fn train(
             loss_sum,
             loss_count,
             lr,
-            &model,
+            sampled,
             &val_batches,
             config,
             started,
         );
-        let improved = consider_best(&mut best, &history, &model);
+        let improved = consider_best(&mut best, &history, sampled);
         if stop == StopReason::TimeBudget {
             break;
         }
@@ -405,12 +426,15 @@ pub fn train(
             reason: format!("cannot serialise the optimiser state: {e:?}"),
         })?
         .to_vec();
-    let model = match best {
-        Some((_, model)) => model,
-        None => model.valid(),
+    let training = average.is_some().then(|| model.valid());
+    let model = match (best, average) {
+        (Some((_, model)), _) => model,
+        (None, Some(average)) => average.model().clone(),
+        (None, None) => model.valid(),
     };
     Ok(TrainOutcome {
         model,
+        training,
         optimizer,
         history,
         stop,

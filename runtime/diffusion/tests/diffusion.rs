@@ -370,6 +370,69 @@ fn sampling_rejects_bad_requests() {
 }
 
 #[test]
+fn a_weight_average_is_sampled_and_resume_continues_the_raw_weights() {
+    let set = training_set(4);
+    let mut config = Config::tiny();
+    config.train.epochs = 3;
+    config.train.ema_decay = Some(0.9);
+    let options = |resume| TrainOptions {
+        device: device(),
+        time_budget: None,
+        resume,
+        init: None,
+        keep: None,
+        learn_only: None,
+    };
+    let outcome = train(&set, &config, options(None), &mut Quiet).unwrap();
+    let raw = outcome
+        .training
+        .clone()
+        .expect("the raw weights beside the average");
+    let manifest = manifest_for(&set, &config);
+    let objects = [ObjectPose {
+        position: [0.5, 0.1, 0.02],
+        yaw_rad: 0.0,
+    }];
+    let samples = |model: TemporalUnet| {
+        DiffusionModel::new(model, manifest.clone(), device())
+            .sample("reach", &embedding(2), &objects, &start(), 2, 3)
+            .unwrap()
+    };
+    assert_ne!(samples(outcome.model.clone()), samples(raw.clone()));
+
+    let dir = tempfile::tempdir().unwrap();
+    let save = |model: &TemporalUnet, training: Option<&TemporalUnet>| {
+        checkpoint::save(
+            dir.path(),
+            model,
+            training,
+            &outcome.optimizer,
+            &outcome.history,
+            &manifest,
+        )
+        .unwrap()
+    };
+    save(&outcome.model, Some(&raw));
+    let (sampled, _) = checkpoint::load(dir.path(), &device()).unwrap();
+    assert_eq!(samples(sampled), samples(outcome.model.clone()));
+    let (state, _) = checkpoint::load_resume(dir.path(), &device()).unwrap();
+    assert_eq!(samples(state.model.clone()), samples(raw.clone()));
+    let average = state.average.clone().expect("the average resumes too");
+    assert_eq!(samples(average), samples(outcome.model.clone()));
+
+    config.train.epochs = 4;
+    let resumed = train(&set, &config, options(Some(state)), &mut Quiet).unwrap();
+    assert_eq!(resumed.history.len(), 4);
+    assert!(resumed.training.is_some());
+
+    // A later save without an average leaves no stale raw weights to resume from.
+    save(&outcome.model, None);
+    let (state, _) = checkpoint::load_resume(dir.path(), &device()).unwrap();
+    assert!(state.average.is_none());
+    assert_eq!(samples(state.model), samples(outcome.model.clone()));
+}
+
+#[test]
 fn checkpoint_round_trip_gives_identical_outputs() {
     let set = training_set(4);
     let mut config = Config::tiny();
@@ -385,9 +448,14 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     let outcome = train(&set, &config, options, &mut Quiet).unwrap();
     let dir = tempfile::tempdir().unwrap();
     let manifest = manifest_for(&set, &config);
+    assert!(
+        outcome.training.is_none(),
+        "no average, no separate weights"
+    );
     checkpoint::save(
         dir.path(),
         &outcome.model,
+        None,
         &outcome.optimizer,
         &outcome.history,
         &manifest,
@@ -533,7 +601,15 @@ fn a_format_1_checkpoint_loads_as_it_was_and_says_it_cannot_be_resumed() {
     device().seed(11);
     let network = TemporalUnet::new(&config.model, &device());
     let dir = tempfile::tempdir().unwrap();
-    checkpoint::save(dir.path(), &network, &[], &[], &manifest_for(&set, &config)).unwrap();
+    checkpoint::save(
+        dir.path(),
+        &network,
+        None,
+        &[],
+        &[],
+        &manifest_for(&set, &config),
+    )
+    .unwrap();
     make_format_1(dir.path(), config.model.kernel_size);
 
     let (loaded, manifest) = checkpoint::load(dir.path(), &device()).unwrap();
@@ -911,7 +987,7 @@ fn served_skills_sample_exactly_as_the_network_that_knew_them() {
         TemporalUnet::new(&config.model, &device()),
     );
     let base_dir = tempfile::tempdir().unwrap();
-    checkpoint::save(base_dir.path(), &base, &[], &[], &manifest).unwrap();
+    checkpoint::save(base_dir.path(), &base, None, &[], &[], &manifest).unwrap();
     let base_model = DiffusionModel::new(base.clone(), manifest.clone(), device());
 
     // A fine-tune that learned "hover" and leaves "reach" to the base network.
@@ -919,7 +995,7 @@ fn served_skills_sample_exactly_as_the_network_that_knew_them() {
     let networks = checkpoint::networks_serving(base_dir.path(), &["reach".into()]).unwrap();
     let mut tuned_manifest = manifest.clone();
     tuned_manifest.served_by = checkpoint::write_served(tuned_dir.path(), &networks).unwrap();
-    checkpoint::save(tuned_dir.path(), &tuned, &[], &[], &tuned_manifest).unwrap();
+    checkpoint::save(tuned_dir.path(), &tuned, None, &[], &[], &tuned_manifest).unwrap();
     let composite = checkpoint::load_model(tuned_dir.path(), &device()).unwrap();
     assert_eq!(composite.networks(), 2);
     let tuned_model = DiffusionModel::new(tuned.clone(), manifest.clone(), device());
@@ -934,7 +1010,15 @@ fn served_skills_sample_exactly_as_the_network_that_knew_them() {
         checkpoint::networks_serving(tuned_dir.path(), &["reach".into(), "hover".into()]).unwrap();
     let mut retuned_manifest = manifest.clone();
     retuned_manifest.served_by = checkpoint::write_served(tuned_dir.path(), &networks).unwrap();
-    checkpoint::save(tuned_dir.path(), &retuned, &[], &[], &retuned_manifest).unwrap();
+    checkpoint::save(
+        tuned_dir.path(),
+        &retuned,
+        None,
+        &[],
+        &[],
+        &retuned_manifest,
+    )
+    .unwrap();
     let composite = checkpoint::load_model(tuned_dir.path(), &device()).unwrap();
     assert_eq!(composite.networks(), 3);
     assert_eq!(
@@ -947,7 +1031,7 @@ fn served_skills_sample_exactly_as_the_network_that_knew_them() {
     let served = |dir: &std::path::Path| std::fs::read_dir(dir.join("served")).unwrap().count();
     assert_eq!(served(tuned_dir.path()), 2);
     // A run that serves every skill itself leaves no network behind.
-    checkpoint::save(tuned_dir.path(), &retuned, &[], &[], &manifest).unwrap();
+    checkpoint::save(tuned_dir.path(), &retuned, None, &[], &[], &manifest).unwrap();
     assert_eq!(served(tuned_dir.path()), 0);
 }
 
@@ -960,14 +1044,14 @@ fn a_served_skill_its_network_does_not_know_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let err = checkpoint::networks_serving(dir.path(), &["reach".into()]).unwrap_err();
     assert!(err.to_string().contains("drom train"), "{err}");
-    checkpoint::save(dir.path(), &network, &[], &[], &manifest).unwrap();
+    checkpoint::save(dir.path(), &network, None, &[], &[], &manifest).unwrap();
     let err = checkpoint::networks_serving(dir.path(), &["stack".into()]).unwrap_err();
     assert!(err.to_string().contains("`stack`"), "{err}");
 
     let networks = checkpoint::networks_serving(dir.path(), &["reach".into()]).unwrap();
     manifest.served_by = checkpoint::write_served(dir.path(), &networks).unwrap();
     manifest.served_by[0].skills = vec!["stack".into()];
-    checkpoint::save(dir.path(), &network, &[], &[], &manifest).unwrap();
+    checkpoint::save(dir.path(), &network, None, &[], &[], &manifest).unwrap();
     let err = match checkpoint::load_model(dir.path(), &device()) {
         Err(err) => err.to_string(),
         Ok(_) => panic!("a network serving a skill it was not trained on loaded"),
