@@ -948,7 +948,7 @@ pub fn generate(cli: &Cli, args: &GenerateArgs) -> anyhow::Result<ExitCode> {
     let title = format!(
         "{}: {} candidates, {} accepted (colour), best in black, {} DDIM steps",
         args.skill,
-        ranked.candidates.len(),
+        ranked.sampled(),
         ranked.accepted(),
         steps
     );
@@ -968,7 +968,7 @@ pub fn generate(cli: &Cli, args: &GenerateArgs) -> anyhow::Result<ExitCode> {
     } else {
         println!(
             "{} candidates for `{}` in {:.0} ms ({steps} DDIM steps); {} accepted",
-            ranked.candidates.len(),
+            ranked.sampled(),
             args.skill,
             elapsed.as_secs_f64() * 1e3,
             ranked.accepted()
@@ -980,8 +980,12 @@ pub fn generate(cli: &Cli, args: &GenerateArgs) -> anyhow::Result<ExitCode> {
                 (None, true) => format!("best (score {:.1} mm)", c.score.unwrap_or(0.0) * 1e3),
                 (None, false) => format!("accepted (score {:.1} mm)", c.score.unwrap_or(0.0) * 1e3),
             };
+            let origin = c
+                .mean_of
+                .map(|k| format!("  (mean of the {k} nearest the medoid)"))
+                .unwrap_or_default();
             println!(
-                "  #{i:<2} goal ({:.3}, {:.3}, {:.3})  {status}",
+                "  #{i:<2} goal ({:.3}, {:.3}, {:.3})  {status}{origin}",
                 goal[0], goal[1], goal[2]
             );
         }

@@ -479,7 +479,7 @@ fn trajectory_source(cli: &Cli, model: &ModelArgs) -> Option<TrajectorySource> {
             format!(
                 "{} waypoints, best of {} candidates ({} accepted), {:.0} ms",
                 ranked.candidates[best].waypoints.len(),
-                ranked.candidates.len(),
+                ranked.sampled(),
                 ranked.accepted(),
                 started.elapsed().as_secs_f64() * 1e3
             ),

@@ -364,7 +364,14 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
     );
     let written: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
-    assert_eq!(written["candidates"].as_array().unwrap().len(), 3);
+    // The 3 sampled, and their consensus when at least two were accepted.
+    let candidates = written["candidates"].as_array().unwrap();
+    let sampled = candidates
+        .iter()
+        .filter(|c| c.get("mean_of").is_none())
+        .count();
+    assert_eq!(sampled, 3);
+    assert!(candidates.len() <= 4);
     assert_eq!(
         written["candidates"][0]["waypoints"]
             .as_array()

@@ -77,7 +77,7 @@ pub fn evaluate_case(ranked: &Ranked, truth: &[Waypoint]) -> Option<CaseResult> 
         orientation_error_deg: angle_deg(goal, truth_goal),
         switch_error,
         accepted: ranked.accepted(),
-        candidates: ranked.candidates.len(),
+        candidates: ranked.sampled(),
     })
 }
 

@@ -6,6 +6,14 @@
 //! the **score** is the mean RMS position distance to the other accepted candidates, and
 //! the lowest wins: the medoid, the trajectory the model agrees on most, which keeps a
 //! lone outlier from being chosen.
+//!
+//! The candidates then vote: the waypoint-by-waypoint mean of the medoid's cluster (the
+//! accepted candidates within [`CLUSTER_RADIUS`] × the median distance to it, so a distant
+//! mode is not averaged in) joins them as one more candidate, checked and scored like the
+//! others. Each sample's goal scatters around what the model means; the mean of several
+//! scatters less: on the kinematic report card (`drom eval kinematic --cases 4`, a model
+//! trained 38 000 steps) the median over the 17 skills of their median goal errors is
+//! 2.2 mm with it and 4.5 mm with the medoid, and the orientation errors about halve.
 
 use drom_core::Waypoint;
 use drom_core::robot::Aabb;
@@ -70,7 +78,17 @@ pub struct Candidate {
     pub rejection: Option<Rejection>,
     /// Consensus distance (m) for accepted candidates; lower is better.
     pub score: Option<f64>,
+    /// For the mean of the medoid's cluster: how many sampled candidates it averages.
+    /// `None` for a sampled candidate.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub mean_of: Option<usize>,
 }
+
+/// Accepted candidates within this multiple of the lower-median distance to the medoid
+/// are averaged into the consensus candidate. At 3 the cluster held every accepted
+/// candidate of the kinematic report card's calls (the errors of averaging them all);
+/// 1.5 left some out and did a little worse.
+pub const CLUSTER_RADIUS: f64 = 3.0;
 
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct Ranked {
@@ -80,10 +98,19 @@ pub struct Ranked {
 }
 
 impl Ranked {
+    /// Sampled candidates the checks accepted (the consensus candidate not counted).
     pub fn accepted(&self) -> usize {
         self.candidates
             .iter()
-            .filter(|c| c.rejection.is_none())
+            .filter(|c| c.rejection.is_none() && c.mean_of.is_none())
+            .count()
+    }
+
+    /// Candidates the model sampled (the consensus candidate not counted).
+    pub fn sampled(&self) -> usize {
+        self.candidates
+            .iter()
+            .filter(|c| c.mean_of.is_none())
             .count()
     }
 
@@ -131,6 +158,7 @@ pub fn rank(trajectories: Vec<Vec<Waypoint>>, limits: &RankLimits) -> Ranked {
             rejection: check(&waypoints, limits),
             waypoints,
             score: None,
+            mean_of: None,
         })
         .collect();
     let accepted: Vec<usize> = (0..candidates.len())
@@ -146,11 +174,108 @@ pub fn rank(trajectories: Vec<Vec<Waypoint>>, limits: &RankLimits) -> Ranked {
         });
         candidates[i].score = Some(if n == 0 { 0.0 } else { sum / n as f64 });
     }
-    let best = accepted.iter().copied().min_by(|&a, &b| {
+    let medoid = best_scored(&candidates, &accepted);
+    if let Some(consensus) = medoid.and_then(|m| consensus(&candidates, &accepted, m, limits)) {
+        accepted_push(&mut candidates, consensus, &accepted);
+    }
+    let accepted: Vec<usize> = (0..candidates.len())
+        .filter(|&i| candidates[i].rejection.is_none())
+        .collect();
+    let best = best_scored(&candidates, &accepted);
+    Ranked { candidates, best }
+}
+
+/// The accepted candidate with the lowest score.
+fn best_scored(candidates: &[Candidate], accepted: &[usize]) -> Option<usize> {
+    accepted.iter().copied().min_by(|&a, &b| {
         let (sa, sb) = (candidates[a].score, candidates[b].score);
         sa.partial_cmp(&sb).unwrap_or(std::cmp::Ordering::Equal)
-    });
-    Ranked { candidates, best }
+    })
+}
+
+/// Adds `consensus`, scored against the sampled accepted candidates like they are
+/// scored against each other.
+fn accepted_push(candidates: &mut Vec<Candidate>, mut consensus: Candidate, accepted: &[usize]) {
+    if consensus.rejection.is_none() {
+        let sum: f64 = accepted
+            .iter()
+            .map(|&j| rms_distance(&consensus.waypoints, &candidates[j].waypoints))
+            .sum();
+        consensus.score = Some(sum / accepted.len().max(1) as f64);
+    }
+    candidates.push(consensus);
+}
+
+/// The mean of the medoid's cluster, checked; `None` when the cluster is the medoid alone.
+fn consensus(
+    candidates: &[Candidate],
+    accepted: &[usize],
+    medoid: usize,
+    limits: &RankLimits,
+) -> Option<Candidate> {
+    let centre = &candidates[medoid].waypoints;
+    let mut distances: Vec<f64> = accepted
+        .iter()
+        .filter(|&&j| j != medoid)
+        .map(|&j| rms_distance(centre, &candidates[j].waypoints))
+        .collect();
+    if distances.is_empty() {
+        return None;
+    }
+    distances.sort_by(f64::total_cmp);
+    // The lower median: of two others, the nearer, so an outlier does not set the radius.
+    let radius = CLUSTER_RADIUS * distances[(distances.len() - 1) / 2];
+    let members: Vec<&[Waypoint]> = accepted
+        .iter()
+        .map(|&j| candidates[j].waypoints.as_slice())
+        .filter(|w| w.len() == centre.len() && rms_distance(centre, w) <= radius)
+        .collect();
+    if members.len() < 2 {
+        return None;
+    }
+    let waypoints = mean_trajectory(centre, &members);
+    Some(Candidate {
+        rejection: check(&waypoints, limits),
+        waypoints,
+        score: None,
+        mean_of: Some(members.len()),
+    })
+}
+
+/// Waypoint by waypoint: mean positions, the mean of quaternions put on `centre`'s
+/// hemisphere (renormalised), the majority gripper command (`centre`'s on a tie), and
+/// `centre`'s first waypoint exactly (every candidate starts at the given pose).
+fn mean_trajectory(centre: &[Waypoint], members: &[&[Waypoint]]) -> Vec<Waypoint> {
+    let n = members.len() as f64;
+    let mut out: Vec<Waypoint> = centre
+        .iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let mut w = [0.0; 8];
+            for m in members {
+                let flip = if (3..7).map(|k| m[i].0[k] * c.0[k]).sum::<f64>() < 0.0 {
+                    -1.0
+                } else {
+                    1.0
+                };
+                (0..3).for_each(|k| w[k] += m[i].0[k] / n);
+                (3..7).for_each(|k| w[k] += flip * m[i].0[k] / n);
+                w[7] += m[i].0[7].signum();
+            }
+            let norm = (3..7).map(|k| w[k] * w[k]).sum::<f64>().sqrt();
+            if norm > 1e-9 {
+                (3..7).for_each(|k| w[k] /= norm);
+            } else {
+                w[3..7].copy_from_slice(&c.0[3..7]);
+            }
+            w[7] = if w[7] == 0.0 { c.0[7] } else { w[7].signum() };
+            Waypoint(w)
+        })
+        .collect();
+    if let (Some(first), Some(start)) = (out.first_mut(), centre.first()) {
+        *first = *start;
+    }
+    out
 }
 
 fn distance(a: &Waypoint, b: &Waypoint) -> f64 {
@@ -164,4 +289,37 @@ fn rms_distance(a: &[Waypoint], b: &[Waypoint]) -> f64 {
     let n = a.len().min(b.len()).max(1);
     let sum: f64 = a.iter().zip(b).map(|(x, y)| distance(x, y).powi(2)).sum();
     (sum / n as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn waypoint(x: f64, q: [f64; 4], gripper: f64) -> Waypoint {
+        Waypoint([x, 0.0, 0.3, q[0], q[1], q[2], q[3], gripper])
+    }
+
+    #[test]
+    fn the_mean_aligns_quaternion_signs_and_takes_the_majority_gripper() {
+        let half = std::f64::consts::FRAC_1_SQRT_2;
+        let centre = vec![
+            waypoint(0.1, [0.0, 0.0, 0.0, 1.0], -1.0),
+            waypoint(0.2, [0.0, 0.0, half, half], 1.0),
+        ];
+        // The same rotation written with the other sign must not cancel out.
+        let flipped = vec![
+            waypoint(0.1, [0.0, 0.0, 0.0, 1.0], -1.0),
+            waypoint(0.4, [0.0, 0.0, -half, -half], 1.0),
+        ];
+        let third = vec![
+            waypoint(0.1, [0.0, 0.0, 0.0, 1.0], -1.0),
+            waypoint(0.3, [0.0, 0.0, half, half], -1.0),
+        ];
+        let mean = mean_trajectory(&centre, &[&centre, &flipped, &third]);
+        assert_eq!(mean[0], centre[0]);
+        let last = mean[1].0;
+        assert!((last[0] - 0.3).abs() < 1e-12, "{last:?}");
+        assert!((last[5] - half).abs() < 1e-12 && (last[6] - half).abs() < 1e-12);
+        assert_eq!(last[7], 1.0);
+    }
 }

@@ -916,10 +916,16 @@ fn ranking_rejects_unsafe_candidates_and_picks_the_consensus() {
         reasons[4]
     );
     assert_eq!(ranked.accepted(), 3);
-    assert!(
-        ranked.best == Some(0) || ranked.best == Some(2),
-        "{:?}",
-        ranked.best
+    assert_eq!(ranked.sampled(), 6);
+    // The two that agree are averaged; the accepted outlier is not.
+    let best = ranked.best_candidate().unwrap();
+    assert_eq!(best.mean_of, Some(2), "{:?}", ranked.best);
+    let goal = best.waypoints.last().unwrap().0;
+    assert!((goal[0] - 0.505).abs() < 1e-9, "{goal:?}");
+    assert_eq!(best.waypoints[0], ranked.candidates[0].waypoints[0]);
+    assert_eq!(
+        drom_core::gripper_pattern(best.waypoints.iter().map(|w| w.gripper())),
+        vec![-1, 1]
     );
 }
 
