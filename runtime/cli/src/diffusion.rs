@@ -200,7 +200,7 @@ fn distil_known_skills(set: &TrainingSet, kept: Vec<bool>, from: &Path) -> Keep 
     keep
 }
 
-/// A learning rate: a finite number above zero.
+/// A decay of the weight average: in [0, 1), 0 meaning no average.
 pub fn parse_ema_decay(text: &str) -> Result<f64, String> {
     match text.trim().parse::<f64>() {
         Ok(decay) if (0.0..1.0).contains(&decay) => Ok(decay),
@@ -210,6 +210,7 @@ pub fn parse_ema_decay(text: &str) -> Result<f64, String> {
     }
 }
 
+/// A learning rate: a finite number above zero.
 pub fn parse_learning_rate(text: &str) -> Result<f64, String> {
     match text.trim().parse::<f64>() {
         Ok(rate) if rate.is_finite() && rate > 0.0 => Ok(rate),

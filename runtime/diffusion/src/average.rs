@@ -15,6 +15,8 @@ pub struct WeightAverage {
     average: TemporalUnet,
     decay: f64,
     updates: usize,
+    /// A fresh average warms up; one resumed from an earlier run does not.
+    warm_up: bool,
 }
 
 impl WeightAverage {
@@ -25,12 +27,24 @@ impl WeightAverage {
             average: start.valid(),
             decay,
             updates: 0,
+            warm_up: true,
+        }
+    }
+
+    /// An earlier run's average, continued at `decay` from its first update.
+    pub fn resume(average: &TemporalUnet, decay: f64) -> WeightAverage {
+        WeightAverage {
+            warm_up: false,
+            ..WeightAverage::new(average, decay)
         }
     }
 
     /// The decay of the next update: short memory at first, so the average does not hold
     /// on to the weights it started from (as TensorFlow's and timm's averages warm up).
     fn next_decay(&self) -> f64 {
+        if !self.warm_up {
+            return self.decay;
+        }
         let n = self.updates as f64;
         self.decay.min((1.0 + n) / (10.0 + n))
     }
@@ -155,6 +169,8 @@ mod tests {
         // Far into a run the decay is the configured one.
         average.updates = 10_000;
         assert!((average.next_decay() - 0.99).abs() < 1e-12);
+        // A resumed average keeps what it had learned from its first update.
+        assert!((WeightAverage::resume(&a, 0.99).next_decay() - 0.99).abs() < 1e-12);
     }
 
     #[test]

@@ -8,7 +8,7 @@
 //! lone outlier from being chosen.
 //!
 //! The candidates then vote: the waypoint-by-waypoint mean of the medoid's cluster (the
-//! accepted candidates within [`CLUSTER_RADIUS`] × the median distance to it, so a distant
+//! accepted candidates within [`CLUSTER_RADIUS`] × the lower-median distance to it, so a distant
 //! mode is not averaged in) joins them as one more candidate, checked and scored like the
 //! others. Each sample's goal scatters around what the model means; the mean of several
 //! scatters less: on the kinematic report card (`drom eval kinematic --cases 4`, a model
@@ -161,7 +161,7 @@ pub fn rank(trajectories: Vec<Vec<Waypoint>>, limits: &RankLimits) -> Ranked {
             mean_of: None,
         })
         .collect();
-    let accepted: Vec<usize> = (0..candidates.len())
+    let mut accepted: Vec<usize> = (0..candidates.len())
         .filter(|&i| candidates[i].rejection.is_none())
         .collect();
     for &i in &accepted {
@@ -175,12 +175,12 @@ pub fn rank(trajectories: Vec<Vec<Waypoint>>, limits: &RankLimits) -> Ranked {
         candidates[i].score = Some(if n == 0 { 0.0 } else { sum / n as f64 });
     }
     let medoid = best_scored(&candidates, &accepted);
-    if let Some(consensus) = medoid.and_then(|m| consensus(&candidates, &accepted, m, limits)) {
-        accepted_push(&mut candidates, consensus, &accepted);
+    if let Some(mean) = medoid.and_then(|m| consensus(&candidates, &accepted, m, limits)) {
+        if mean.rejection.is_none() {
+            accepted.push(candidates.len());
+        }
+        candidates.push(mean);
     }
-    let accepted: Vec<usize> = (0..candidates.len())
-        .filter(|&i| candidates[i].rejection.is_none())
-        .collect();
     let best = best_scored(&candidates, &accepted);
     Ranked { candidates, best }
 }
@@ -193,20 +193,9 @@ fn best_scored(candidates: &[Candidate], accepted: &[usize]) -> Option<usize> {
     })
 }
 
-/// Adds `consensus`, scored against the sampled accepted candidates like they are
-/// scored against each other.
-fn accepted_push(candidates: &mut Vec<Candidate>, mut consensus: Candidate, accepted: &[usize]) {
-    if consensus.rejection.is_none() {
-        let sum: f64 = accepted
-            .iter()
-            .map(|&j| rms_distance(&consensus.waypoints, &candidates[j].waypoints))
-            .sum();
-        consensus.score = Some(sum / accepted.len().max(1) as f64);
-    }
-    candidates.push(consensus);
-}
-
-/// The mean of the medoid's cluster, checked; `None` when the cluster is the medoid alone.
+/// The mean of the medoid's cluster, checked and, when accepted, scored against the sampled
+/// accepted candidates as they are scored against each other; `None` when the cluster is
+/// the medoid alone.
 fn consensus(
     candidates: &[Candidate],
     accepted: &[usize],
@@ -234,10 +223,18 @@ fn consensus(
         return None;
     }
     let waypoints = mean_trajectory(centre, &members);
+    let rejection = check(&waypoints, limits);
+    let score = rejection.is_none().then(|| {
+        let sum: f64 = accepted
+            .iter()
+            .map(|&j| rms_distance(&waypoints, &candidates[j].waypoints))
+            .sum();
+        sum / accepted.len() as f64
+    });
     Some(Candidate {
-        rejection: check(&waypoints, limits),
+        rejection,
         waypoints,
-        score: None,
+        score,
         mean_of: Some(members.len()),
     })
 }

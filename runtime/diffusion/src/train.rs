@@ -333,9 +333,10 @@ pub fn train(
             None,
         ),
     };
-    let mut average = train_cfg
-        .ema_decay
-        .map(|decay| WeightAverage::new(average_start.as_ref().unwrap_or(&model), decay));
+    let mut average = train_cfg.ema_decay.map(|decay| match &average_start {
+        Some(earlier) => WeightAverage::resume(earlier, decay),
+        None => WeightAverage::new(&model, decay),
+    });
     let parameters = model.parameter_count();
     let first_epoch = history.last().map_or(0, |r| r.epoch + 1);
     // A resumed run's records continue the earlier run's clock.

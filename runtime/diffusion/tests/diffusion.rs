@@ -961,6 +961,12 @@ fn a_config_file_with_an_unknown_key_or_bad_sizes_is_refused() {
         .unwrap()
         .replace("horizon:", "horizn:");
     assert!(Config::from_yaml(&unknown).is_err());
+    let mut averaged = Config::tiny();
+    averaged.train.ema_decay = Some(1.5);
+    let err = Config::from_yaml(&serde_yaml::to_string(&averaged).unwrap())
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("train.ema_decay 1.5"), "{err}");
 }
 
 fn reach_and_hover(model: &DiffusionModel) -> (Vec<Vec<Waypoint>>, Vec<Vec<Waypoint>>) {
