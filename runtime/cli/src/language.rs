@@ -154,6 +154,32 @@ pub(crate) fn classify_with(
         .ok_or_else(|| anyhow!("no embedding"))?;
     let mut routing = router.route(&embedding);
     if let Decision::Skill { skill } = &routing.decision
+        && let Some(why) = asks_rather_than_requests(text)
+    {
+        tracing::debug!(
+            skill,
+            why,
+            request = text,
+            "one skill fits, but this is a question"
+        );
+        routing.decision = Decision::Planner {
+            reason: drom_language::PlannerReason::NotARequest,
+        };
+    }
+    if let Decision::Skill { skill } = &routing.decision
+        && let Some(why) = unfamiliar_words(text, skills, objects)
+    {
+        tracing::debug!(
+            skill,
+            why,
+            request = text,
+            "one skill fits, but the words are not its"
+        );
+        routing.decision = Decision::Planner {
+            reason: drom_language::PlannerReason::UnfamiliarWords,
+        };
+    }
+    if let Decision::Skill { skill } = &routing.decision
         && let Some(skill) = skills.get(skill)
         && let Some(why) = beyond_one_call(text, skill, skills, objects)
     {
@@ -194,6 +220,81 @@ pub(crate) fn classify_with(
     }
     Ok(Classified { routing, args })
 }
+
+/// Words that open a question about the world; "could you …?" and "would you …?" ask
+/// for an action and are not among them.
+const QUESTION_OPENERS: [&str; 22] = [
+    "is", "are", "was", "were", "am", "did", "does", "has", "have", "had", "where", "what", "why",
+    "when", "who", "whose", "which", "how", "isn't", "aren't", "didn't", "doesn't",
+];
+
+/// Openings of a question that asks for an action all the same.
+const REQUESTING_QUESTIONS: [&str; 6] = [
+    "how about",
+    "what about",
+    "why don't you",
+    "why not",
+    "is it possible",
+    "is there a way",
+];
+
+/// Why `text` asks about the world instead of for an action, if it does: it opens as a
+/// question ("is the drawer open?", "where is the battery?"). A robot must not move on
+/// a question even when its words are near a skill's.
+fn asks_rather_than_requests(text: &str) -> Option<String> {
+    let lower = text.trim().to_lowercase();
+    let first = lower
+        .split(|c: char| c.is_whitespace() || c == ',')
+        .find(|w| !w.is_empty())?;
+    let requesting = REQUESTING_QUESTIONS
+        .iter()
+        .any(|opening| lower.starts_with(opening));
+    (QUESTION_OPENERS.contains(&first) && !requesting)
+        .then(|| format!("it opens as a question (`{first}`)"))
+}
+
+/// Words of a request that no skill's examples use, at most, before it goes to the
+/// planner. Similarity to a skill's examples can stay high while the request speaks of
+/// other things ("cut the red cube in half with the band saw"); sending an unusual
+/// wording to the planner costs a plan, sending a foreign request to a skill moves the
+/// robot.
+const MAX_UNFAMILIAR_WORDS: usize = 2;
+
+/// Why `text` is not any skill's wording, if it is not: more than
+/// [`MAX_UNFAMILIAR_WORDS`] of its words (three letters or more; a plural counts as its
+/// singular) appear in no skill's utterances or description nor among the `objects`.
+fn unfamiliar_words(text: &str, skills: &SkillSet, objects: &[String]) -> Option<String> {
+    let words = |t: &str| -> Vec<String> {
+        t.split(|c: char| !c.is_alphabetic())
+            .filter(|w| !w.is_empty())
+            .map(str::to_lowercase)
+            .collect()
+    };
+    let mut known: std::collections::HashSet<String> =
+        objects.iter().map(|o| o.to_lowercase()).collect();
+    for skill in &skills.skills {
+        for line in std::iter::once(&skill.spec.description).chain(&skill.utterances) {
+            known.extend(words(line));
+        }
+    }
+    let familiar = |w: &String| {
+        known.contains(w) || w.strip_suffix('s').is_some_and(|stem| known.contains(stem))
+    };
+    let unfamiliar: Vec<String> = words(text)
+        .into_iter()
+        .filter(|w| w.chars().count() >= 3 && !familiar(w))
+        .collect();
+    (unfamiliar.len() > MAX_UNFAMILIAR_WORDS).then(|| {
+        format!(
+            "{} of its words are in no skill's examples ({})",
+            unfamiliar.len(),
+            unfamiliar.join(", ")
+        )
+    })
+}
+
+/// Candidates shown per record of `drom eval language --json`.
+const NEAREST_IN_RECORD: usize = 3;
 
 /// Words and marks that join the clauses of a request.
 const CLAUSE_JOINERS: [&str; 4] = ["and", "then", "after", "afterwards"];
@@ -374,6 +475,10 @@ pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
                 drom_language::PlannerReason::Ambiguous => "ambiguous: several skills fit",
                 drom_language::PlannerReason::Compound =>
                     "one skill fits, but the request asks for more than one call",
+                drom_language::PlannerReason::NotARequest =>
+                    "a question about the world, not a request for an action",
+                drom_language::PlannerReason::UnfamiliarWords =>
+                    "one skill is near, but the request speaks of things no skill does",
             }
         ),
     }
@@ -401,14 +506,14 @@ pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
         "skill", "score", "threshold", "relative", "threshold"
     );
     for c in result.routing.candidates.iter().take(args.top) {
+        let mark = match (&c.countered_by, c.in_set) {
+            (Some(counter), _) => format!("  out: nearer the counter-example \"{counter}\""),
+            (None, true) => "  in set".to_owned(),
+            (None, false) => String::new(),
+        };
         println!(
-            "{:<16} {:>7.4} {:>9.4} {:>8.4} {:>9.4}{}",
-            c.skill,
-            c.score,
-            c.threshold,
-            c.relative_score,
-            c.relative_threshold,
-            if c.in_set { "  in set" } else { "" }
+            "{:<16} {:>7.4} {:>9.4} {:>8.4} {:>9.4}{mark}",
+            c.skill, c.score, c.threshold, c.relative_score, c.relative_threshold,
         );
     }
     println!("({elapsed_ms:.1} ms)");
@@ -548,7 +653,14 @@ pub fn eval(cli: &Cli, args: &EvalLanguageArgs) -> anyhow::Result<ExitCode> {
             }
             Decision::Planner { reason } => json!({"route": "planner", "reason": reason}),
         };
-        records.push(json!({"text": text, "kind": kind, "decision": route, "set": result.routing.set, "resolved_from": result.routing.resolved_from, "right": right}));
+        // The nearest skills, so a miss can be read without running `drom classify` on it.
+        let nearest: Vec<_> = result
+            .routing
+            .candidates
+            .iter()
+            .take(NEAREST_IN_RECORD)
+            .collect();
+        records.push(json!({"text": text, "kind": kind, "decision": route, "set": result.routing.set, "resolved_from": result.routing.resolved_from, "nearest": nearest, "right": right}));
     }
     let elapsed = started.elapsed().as_secs_f64();
 
@@ -763,6 +875,55 @@ mod tests {
         ];
         for (text, skill) in single {
             assert_eq!(beyond(text, skill), None, "{text}");
+        }
+    }
+
+    #[test]
+    fn requests_speaking_of_things_no_skill_does_are_unfamiliar() {
+        let skills = skills();
+        let objects: Vec<String> = DEFAULT_OBJECTS.split(',').map(str::to_owned).collect();
+        let foreign = unfamiliar_words(
+            "cut the red cube in half with the band saw",
+            &skills,
+            &objects,
+        );
+        assert!(
+            foreign.as_deref().is_some_and(|w| w.contains("saw")),
+            "{foreign:?}"
+        );
+        for familiar in [
+            "pick up the red cube",
+            "put the blue blocks in the drawer",
+            "",
+        ] {
+            assert_eq!(
+                unfamiliar_words(familiar, &skills, &objects),
+                None,
+                "{familiar}"
+            );
+        }
+    }
+
+    #[test]
+    fn questions_about_the_world_are_told_from_requests_for_actions() {
+        for question in [
+            "is the drawer open?",
+            "Where is the battery?",
+            "did you already press the button?",
+            "how heavy is that box, roughly?",
+        ] {
+            assert!(asks_rather_than_requests(question).is_some(), "{question}");
+        }
+        for request in [
+            "could you open the drawer?",
+            "would you press the button",
+            "how about closing the drawer?",
+            "is it possible to lift the red cube?",
+            "why don't you stir the bowl",
+            "open the drawer",
+            "",
+        ] {
+            assert_eq!(asks_rather_than_requests(request), None, "{request}");
         }
     }
 

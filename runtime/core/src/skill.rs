@@ -302,6 +302,9 @@ pub struct Skill {
     pub demos: Vec<Demo>,
     /// Example requests, from `utterances.txt`.
     pub utterances: Vec<String>,
+    /// Requests near this skill that it must not take alone (out of scope, or needing
+    /// other skills first), from the optional `counter_examples.txt`.
+    pub counter_examples: Vec<String>,
     /// The folder.
     pub folder: PathBuf,
     /// SHA-256 of the folder's content.
@@ -384,25 +387,25 @@ pub fn load_skill(folder: &Path, robots: &RobotSet) -> Result<Skill, Error> {
     let spec = validate_spec(folder, &yaml_path, &text, file, robots)?;
     let demos = load_demos(folder, &spec)?;
     let utterances = load_utterances(&folder.join("utterances.txt"))?;
+    let counter_examples = load_counter_examples(&folder.join(COUNTER_EXAMPLES_FILE))?;
     let content_hash = crate::hash::hash_dir(folder)?;
     Ok(Skill {
         spec,
         demos,
         utterances,
+        counter_examples,
         folder: folder.to_path_buf(),
         content_hash,
     })
 }
 
+/// The optional file of requests a skill must not take alone.
+pub const COUNTER_EXAMPLES_FILE: &str = "counter_examples.txt";
+
 /// Reads `utterances.txt`: one request per line; blank lines and `#` comments skipped.
 pub fn load_utterances(path: &Path) -> Result<Vec<String>, Error> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "cannot read", e))?;
-    let utterances: Vec<String> = text
-        .lines()
-        .map(str::trim)
-        .filter(|line| !line.is_empty() && !line.starts_with('#'))
-        .map(str::to_owned)
-        .collect();
+    let utterances = request_lines(&text);
     if utterances.is_empty() {
         return Err(Error::invalid(
             Location::file(path),
@@ -411,6 +414,23 @@ pub fn load_utterances(path: &Path) -> Result<Vec<String>, Error> {
         ));
     }
     Ok(utterances)
+}
+
+/// Reads `counter_examples.txt` as `utterances.txt` is read; a missing file is none.
+pub fn load_counter_examples(path: &Path) -> Result<Vec<String>, Error> {
+    match std::fs::read_to_string(path) {
+        Ok(text) => Ok(request_lines(&text)),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(Vec::new()),
+        Err(e) => Err(Error::io(path, "cannot read", e)),
+    }
+}
+
+fn request_lines(text: &str) -> Vec<String> {
+    text.lines()
+        .map(str::trim)
+        .filter(|line| !line.is_empty() && !line.starts_with('#'))
+        .map(str::to_owned)
+        .collect()
 }
 
 // ---------------------------------------------------------------------------------------
@@ -1327,6 +1347,23 @@ augmentation:
     }
 
     #[test]
+    fn counter_examples_are_read_like_utterances() {
+        let root = tempfile::tempdir().unwrap();
+        let dir = write_skill(root.path(), |d| {
+            std::fs::write(
+                d.join(COUNTER_EXAMPLES_FILE),
+                "# not this skill\nthrow the cube\n\n  crush the cube  \n",
+            )
+            .unwrap()
+        });
+        let skill = load_skill(&dir, &robots()).unwrap();
+        assert_eq!(
+            skill.counter_examples,
+            vec!["throw the cube", "crush the cube"]
+        );
+    }
+
+    #[test]
     fn valid_fixture_loads() {
         let root = tempfile::tempdir().unwrap();
         let dir = write_skill(root.path(), |_| {});
@@ -1335,6 +1372,7 @@ augmentation:
         assert_eq!(skill.spec.anchor, Frame::Object(0));
         assert_eq!(skill.demos[0].samples.len(), 12);
         assert_eq!(skill.utterances, vec!["pick it up", "grab the cube"]);
+        assert!(skill.counter_examples.is_empty(), "the file is optional");
         assert_eq!(skill.spec.dmp.n_basis, 200);
         assert!((skill.spec.dmp.beta_y - 6.25).abs() < 1e-12);
         // Sign-continuity is restored on load: the fixture's w = 0 quaternions stay put,

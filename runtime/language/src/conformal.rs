@@ -17,6 +17,14 @@
 //! query is to this skill's examples than to any other's. When exactly one member of
 //! the set is also within its relative threshold, the request routes to it; otherwise
 //! it stays ambiguous. The set itself, and so its coverage, is unchanged.
+//!
+//! Similarity alone cannot tell "throw the red cube" from "lift the red cube", nor
+//! "move the battery to its dock" (pick, then place) from "put the battery on its dock".
+//! Skills may list *counter-examples*: requests near them that they must not take alone.
+//! A skill whose nearest example is no nearer the query than the nearest counter-example
+//! (of any skill) leaves the set, so the request goes on to the planner, which refuses it
+//! or plans it. This can only shrink sets: coverage drops by the share of in-scope
+//! requests nearer a counter-example than their own skill's examples.
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -87,6 +95,17 @@ pub struct RouterSkill {
     pub relative_threshold: f64,
 }
 
+/// A request a skill must not take alone, embedded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CounterExample {
+    /// The skill whose `counter_examples.txt` lists it.
+    pub skill: String,
+    /// The request.
+    pub text: String,
+    /// Its embedding.
+    pub embedding: Embedding,
+}
+
 /// A calibrated router.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Router {
@@ -98,6 +117,9 @@ pub struct Router {
     pub resolve: bool,
     /// The skills, in the order given.
     pub skills: Vec<RouterSkill>,
+    /// Requests no skill nearer than them may take.
+    #[serde(default)]
+    pub counter_examples: Vec<CounterExample>,
 }
 
 /// One skill's verdict on a query.
@@ -109,8 +131,12 @@ pub struct Candidate {
     pub score: f64,
     /// The skill's threshold.
     pub threshold: f64,
-    /// `score <= threshold`.
+    /// `score <= threshold`, and no counter-example is at least as near.
     pub in_set: bool,
+    /// The counter-example at least as near the query as this skill's nearest example,
+    /// when one is and the score is within the threshold: why it is not in the set.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub countered_by: Option<String>,
     /// The relative score: `1 − softmax(max cos / T)` of this skill among all.
     pub relative_score: f64,
     /// The skill's relative threshold.
@@ -145,6 +171,12 @@ pub enum PlannerReason {
     /// One skill fits, but the request asks for more than one call of it: it sequences
     /// actions, or names more objects (or kinds of object) than the skill acts on.
     Compound,
+    /// One skill fits, but the text asks a question about the world ("is the drawer
+    /// open?") rather than for an action.
+    NotARequest,
+    /// One skill fits, but the request speaks of several things that none of the skills'
+    /// examples mention ("unscrew the button from the panel and replace it").
+    UnfamiliarWords,
 }
 
 /// A routed query: the set, every score against its threshold, the decision.
@@ -261,6 +293,7 @@ pub fn calibrate(
         temperature: options.temperature,
         resolve: options.resolve,
         skills: router_skills,
+        counter_examples: Vec::new(),
     })
 }
 
@@ -300,6 +333,12 @@ pub fn score(query: &[f32], examples: &[Embedding]) -> f64 {
 }
 
 impl Router {
+    /// The router with these counter-examples (replacing any it had).
+    pub fn with_counter_examples(mut self, counter_examples: Vec<CounterExample>) -> Router {
+        self.counter_examples = counter_examples;
+        self
+    }
+
     /// The prediction set of a query embedding and where it routes.
     pub fn route(&self, query: &[f32]) -> Routing {
         let similarities: Vec<f64> = self
@@ -307,17 +346,27 @@ impl Router {
             .iter()
             .map(|s| max_similarity(query, s.examples.iter()))
             .collect();
+        let nearest_counter = self
+            .counter_examples
+            .iter()
+            .map(|c| (c, f64::from(cosine(query, &c.embedding))))
+            .max_by(|a, b| a.1.total_cmp(&b.1));
         let mut candidates: Vec<Candidate> = self
             .skills
             .iter()
             .enumerate()
             .map(|(i, s)| {
                 let score = 1.0 - similarities[i];
+                let within = score <= s.threshold;
+                let countered_by = nearest_counter
+                    .filter(|(_, similarity)| within && *similarity >= similarities[i])
+                    .map(|(c, _)| c.text.clone());
                 Candidate {
                     skill: s.id.clone(),
                     score,
                     threshold: s.threshold,
-                    in_set: score <= s.threshold,
+                    in_set: within && countered_by.is_none(),
+                    countered_by,
                     relative_score: relative_score(&similarities, i, self.temperature),
                     relative_threshold: s.relative_threshold,
                 }
@@ -594,6 +643,52 @@ mod tests {
     }
 
     #[test]
+    fn a_counter_example_nearer_than_a_skills_examples_takes_it_out_of_the_set() {
+        let unit = |y: f32| {
+            let n = (1.0 + y * y).sqrt();
+            vec![1.0 / n, y / n]
+        };
+        let router = Router {
+            alpha: 0.1,
+            temperature: 0.05,
+            resolve: true,
+            skills: vec![skill("lift", unit(0.0), 0.2, 0.5)],
+            counter_examples: Vec::new(),
+        };
+        let near_the_counter = unit(0.3);
+        assert_eq!(
+            router.route(&near_the_counter).decision,
+            Decision::Skill {
+                skill: "lift".into()
+            },
+            "without counter-examples the query is within the threshold"
+        );
+        let router = router.with_counter_examples(vec![CounterExample {
+            skill: "lift".into(),
+            text: "throw it".into(),
+            embedding: unit(0.4),
+        }]);
+        let routing = router.route(&near_the_counter);
+        assert_eq!(
+            routing.decision,
+            Decision::Planner {
+                reason: PlannerReason::NoSkillFits
+            }
+        );
+        assert_eq!(
+            routing.candidates[0].countered_by.as_deref(),
+            Some("throw it")
+        );
+        // Nearer the skill's example than the counter-example: still routed.
+        assert_eq!(
+            router.route(&unit(0.1)).decision,
+            Decision::Skill {
+                skill: "lift".into()
+            }
+        );
+    }
+
+    #[test]
     fn a_set_of_several_resolves_to_the_one_member_within_its_relative_threshold() {
         let unit = |y: f32| {
             let n = (1.0 + y * y).sqrt();
@@ -607,6 +702,7 @@ mod tests {
                 skill("open", unit(0.2), 0.1, 0.5),
                 skill("close", unit(-0.2), 0.1, 0.5),
             ],
+            counter_examples: Vec::new(),
         };
         // Both are within 0.1 of the query, but it is much nearer `open`.
         let query = unit(0.15);

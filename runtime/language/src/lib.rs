@@ -28,12 +28,12 @@ mod weights;
 
 pub use args::{Argument, extract_argument};
 pub use conformal::{
-    Candidate, ConformalOptions, Decision, PlannerReason, Router, RouterSkill, Routing, calibrate,
-    conformal_quantile, relative_score, score,
+    Candidate, ConformalOptions, CounterExample, Decision, PlannerReason, Router, RouterSkill,
+    Routing, calibrate, conformal_quantile, relative_score, score,
 };
 pub use encoder::{
     EMBEDDING_DIM, Embedding, Encoder, MAX_TOKENS, MODEL_PACKAGE, cosine, default_model_dir,
 };
 pub use error::LanguageError;
 pub use model::{MiniLm, MiniLmConfig, Products};
-pub use skills::{embed_utterances, router_for};
+pub use skills::{embed_counter_examples, embed_utterances, router_for};

@@ -5,7 +5,9 @@ use std::path::{Path, PathBuf};
 use drom_core::skill::Skill;
 use sha2::{Digest, Sha256};
 
-use crate::{ConformalOptions, Embedding, Encoder, LanguageError, Router, calibrate};
+use crate::{
+    ConformalOptions, CounterExample, Embedding, Encoder, LanguageError, Router, calibrate,
+};
 
 /// Sentences embedded per forward pass when calibrating.
 const BATCH: usize = 32;
@@ -18,36 +20,72 @@ pub fn embed_utterances(
     cache_dir: &Path,
 ) -> Result<Vec<(String, Vec<Embedding>)>, LanguageError> {
     let dir = cache_dir.join("language").join("utterances");
-    let mut out = Vec::with_capacity(skills.len());
-    for skill in skills {
-        let id = skill.spec.id.0.clone();
-        let path = cache_path(&dir, &id, &skill.utterances);
-        let cached: Option<Vec<Embedding>> = std::fs::read(&path)
-            .ok()
-            .and_then(|b| serde_json::from_slice(&b).ok())
-            .filter(|e: &Vec<Embedding>| e.len() == skill.utterances.len());
-        let embeddings = match cached {
-            Some(embeddings) => embeddings,
-            None => {
-                let texts: Vec<&str> = skill.utterances.iter().map(String::as_str).collect();
-                let embeddings = encoder.encode_all(&texts, BATCH)?;
-                store(&path, &embeddings)?;
-                embeddings
-            }
-        };
-        out.push((id, embeddings));
+    skills
+        .iter()
+        .map(|skill| {
+            let id = skill.spec.id.0.clone();
+            let embeddings = embed_cached(&dir, &id, &skill.utterances, encoder)?;
+            Ok((id, embeddings))
+        })
+        .collect()
+}
+
+/// Every skill's counter-examples, embedded (cached as the utterances are).
+pub fn embed_counter_examples(
+    skills: &[Skill],
+    encoder: &Encoder,
+    cache_dir: &Path,
+) -> Result<Vec<CounterExample>, LanguageError> {
+    let dir = cache_dir.join("language").join("counter_examples");
+    let mut out = Vec::new();
+    for skill in skills.iter().filter(|s| !s.counter_examples.is_empty()) {
+        let id = &skill.spec.id.0;
+        let embeddings = embed_cached(&dir, id, &skill.counter_examples, encoder)?;
+        out.extend(
+            skill
+                .counter_examples
+                .iter()
+                .zip(embeddings)
+                .map(|(text, embedding)| CounterExample {
+                    skill: id.clone(),
+                    text: text.clone(),
+                    embedding,
+                }),
+        );
     }
     Ok(out)
 }
 
-/// Embeds (or loads) every skill's utterances and calibrates a router on them.
+fn embed_cached(
+    dir: &Path,
+    id: &str,
+    texts: &[String],
+    encoder: &Encoder,
+) -> Result<Vec<Embedding>, LanguageError> {
+    let path = cache_path(dir, id, texts);
+    let cached: Option<Vec<Embedding>> = std::fs::read(&path)
+        .ok()
+        .and_then(|b| serde_json::from_slice(&b).ok())
+        .filter(|e: &Vec<Embedding>| e.len() == texts.len());
+    if let Some(embeddings) = cached {
+        return Ok(embeddings);
+    }
+    let texts: Vec<&str> = texts.iter().map(String::as_str).collect();
+    let embeddings = encoder.encode_all(&texts, BATCH)?;
+    store(&path, &embeddings)?;
+    Ok(embeddings)
+}
+
+/// Embeds (or loads) every skill's utterances and counter-examples and calibrates a
+/// router on them.
 pub fn router_for(
     skills: &[Skill],
     encoder: &Encoder,
     cache_dir: &Path,
     options: &ConformalOptions,
 ) -> Result<Router, LanguageError> {
-    calibrate(&embed_utterances(skills, encoder, cache_dir)?, options)
+    let router = calibrate(&embed_utterances(skills, encoder, cache_dir)?, options)?;
+    Ok(router.with_counter_examples(embed_counter_examples(skills, encoder, cache_dir)?))
 }
 
 fn cache_path(dir: &Path, id: &str, utterances: &[String]) -> PathBuf {
