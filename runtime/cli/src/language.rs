@@ -113,12 +113,30 @@ pub(crate) fn prepare(cli: &Cli, args: &RouterArgs) -> anyhow::Result<Language> 
     let device = burn::prelude::Device::flex();
     let encoder = Encoder::load(&default_model_dir(&home), &device)?;
     let router = router_for(&loaded.skills.skills, &encoder, &home, &args.options())?;
+    if !cli.json {
+        print_set_aside(&router);
+    }
     Ok(Language {
         skills: loaded.skills,
         encoder,
         router,
         objects: args.objects.clone(),
     })
+}
+
+/// Warns of each counter-example the router does not use, and why.
+pub(crate) fn print_set_aside(router: &Router) {
+    for aside in &router.set_aside {
+        eprintln!(
+            "warning: skills/{}/{}: \"{}\" is not used: it is nearer {}'s own \"{}\" than the other utterances of {} are",
+            aside.skill,
+            drom_core::skill::COUNTER_EXAMPLES_FILE,
+            aside.text,
+            aside.against_skill,
+            aside.against,
+            aside.against_skill
+        );
+    }
 }
 
 /// A routed request with its argument.

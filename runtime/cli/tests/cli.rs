@@ -224,6 +224,21 @@ fn classify_routes_plain_requests_and_sends_the_impossible_to_the_planner() {
     // Its clauses ask for two skills.
     let two = classify(home.path(), "pick up the cup and pour it into the bowl");
     assert_eq!(two["decision"]["reason"], "compound", "{two}");
+    // Near a skill's words but not its action: a counter-example, a question, or words
+    // no skill uses keep it off the robot, and the answer says which.
+    let flung = classify(home.path(), "fling the red cube across the room");
+    assert_eq!(flung["decision"]["route"], "planner", "{flung}");
+    assert_eq!(
+        flung["candidates"][0]["countered_by"], "throw the red cube across the room",
+        "{flung}"
+    );
+    let question = classify(home.path(), "is the drawer open?");
+    assert_eq!(
+        question["decision"]["reason"], "not_a_request",
+        "{question}"
+    );
+    let sawn = classify(home.path(), "cut the red cube in half with the band saw");
+    assert_eq!(sawn["decision"]["reason"], "unfamiliar_words", "{sawn}");
     // Every skill's score and threshold are reported, so a user can see why.
     assert_eq!(weather["candidates"].as_array().unwrap().len(), 17);
     // The utterance embeddings were cached for the next call.

@@ -106,6 +106,75 @@ pub struct CounterExample {
     pub embedding: Embedding,
 }
 
+/// A counter-example the router does not use: it is nearer one of the skills' own
+/// utterances than that utterance's nearest sibling, so it would refuse what the skill
+/// says it takes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SetAside {
+    /// The skill whose `counter_examples.txt` lists it.
+    pub skill: String,
+    /// The counter-example.
+    pub text: String,
+    /// The skill whose utterance it contradicts.
+    pub against_skill: String,
+    /// That utterance.
+    pub against: String,
+}
+
+/// Splits counter-examples into those that refuse none of the skills' own utterances
+/// and those that would ([`SetAside`]). An utterance is refused by a counter-example
+/// at least as near it as the nearest other utterance of its skill: as a query, it
+/// could lose its skill to that counter-example.
+pub fn screen_counter_examples(
+    utterances: &[(String, Vec<Embedding>, Vec<String>)],
+    counter_examples: Vec<CounterExample>,
+) -> (Vec<CounterExample>, Vec<SetAside>) {
+    let siblings: Vec<Vec<f64>> = utterances
+        .iter()
+        .map(|(_, embeddings, _)| {
+            (0..embeddings.len())
+                .map(|i| {
+                    max_similarity(
+                        &embeddings[i],
+                        embeddings
+                            .iter()
+                            .enumerate()
+                            .filter(|(j, _)| *j != i)
+                            .map(|(_, e)| e),
+                    )
+                })
+                .collect()
+        })
+        .collect();
+    let mut kept = Vec::with_capacity(counter_examples.len());
+    let mut set_aside = Vec::new();
+    for counter in counter_examples {
+        let refused =
+            utterances
+                .iter()
+                .zip(&siblings)
+                .find_map(|((id, embeddings, texts), nearest)| {
+                    embeddings
+                        .iter()
+                        .zip(nearest)
+                        .position(|(e, &sibling)| {
+                            f64::from(cosine(e, &counter.embedding)) >= sibling
+                        })
+                        .map(|i| (id.clone(), texts.get(i).cloned().unwrap_or_default()))
+                });
+        match refused {
+            Some((against_skill, against)) => set_aside.push(SetAside {
+                skill: counter.skill,
+                text: counter.text,
+                against_skill,
+                against,
+            }),
+            None => kept.push(counter),
+        }
+    }
+    (kept, set_aside)
+}
+
 /// A calibrated router.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Router {
@@ -120,6 +189,9 @@ pub struct Router {
     /// Requests no skill nearer than them may take.
     #[serde(default)]
     pub counter_examples: Vec<CounterExample>,
+    /// Counter-examples left out because they contradict the skills' own utterances.
+    #[serde(default)]
+    pub set_aside: Vec<SetAside>,
 }
 
 /// One skill's verdict on a query.
@@ -294,6 +366,7 @@ pub fn calibrate(
         resolve: options.resolve,
         skills: router_skills,
         counter_examples: Vec::new(),
+        set_aside: Vec::new(),
     })
 }
 
@@ -333,9 +406,14 @@ pub fn score(query: &[f32], examples: &[Embedding]) -> f64 {
 }
 
 impl Router {
-    /// The router with these counter-examples (replacing any it had).
-    pub fn with_counter_examples(mut self, counter_examples: Vec<CounterExample>) -> Router {
+    /// The router with these counter-examples, and those set aside (replacing any it had).
+    pub fn with_counter_examples(
+        mut self,
+        counter_examples: Vec<CounterExample>,
+        set_aside: Vec<SetAside>,
+    ) -> Router {
         self.counter_examples = counter_examples;
+        self.set_aside = set_aside;
         self
     }
 
@@ -654,6 +732,7 @@ mod tests {
             resolve: true,
             skills: vec![skill("lift", unit(0.0), 0.2, 0.5)],
             counter_examples: Vec::new(),
+            set_aside: Vec::new(),
         };
         let near_the_counter = unit(0.3);
         assert_eq!(
@@ -663,11 +742,14 @@ mod tests {
             },
             "without counter-examples the query is within the threshold"
         );
-        let router = router.with_counter_examples(vec![CounterExample {
-            skill: "lift".into(),
-            text: "throw it".into(),
-            embedding: unit(0.4),
-        }]);
+        let router = router.with_counter_examples(
+            vec![CounterExample {
+                skill: "lift".into(),
+                text: "throw it".into(),
+                embedding: unit(0.4),
+            }],
+            Vec::new(),
+        );
         let routing = router.route(&near_the_counter);
         assert_eq!(
             routing.decision,
@@ -689,6 +771,35 @@ mod tests {
     }
 
     #[test]
+    fn a_counter_example_that_would_refuse_a_skills_own_utterance_is_set_aside() {
+        let unit = |y: f32| {
+            let n = (1.0 + y * y).sqrt();
+            vec![1.0 / n, y / n]
+        };
+        let utterances = vec![(
+            "lift".to_owned(),
+            vec![unit(0.0), unit(0.1), unit(0.5)],
+            vec!["lift it".into(), "raise it".into(), "hoist it".into()],
+        )];
+        let counter = |text: &str, y: f32| CounterExample {
+            skill: "lift".into(),
+            text: text.into(),
+            embedding: unit(y),
+        };
+        // "hoist it" (0.5) is 0.4 from its nearest sibling; a counter-example at 0.6 is
+        // nearer it than that, one at 1.5 is not nearer any utterance than its sibling.
+        let (kept, set_aside) = screen_counter_examples(
+            &utterances,
+            vec![counter("shove it", 0.6), counter("throw it", 1.5)],
+        );
+        assert_eq!(kept.len(), 1);
+        assert_eq!(kept[0].text, "throw it");
+        assert_eq!(set_aside.len(), 1);
+        assert_eq!(set_aside[0].text, "shove it");
+        assert_eq!(set_aside[0].against, "hoist it");
+    }
+
+    #[test]
     fn a_set_of_several_resolves_to_the_one_member_within_its_relative_threshold() {
         let unit = |y: f32| {
             let n = (1.0 + y * y).sqrt();
@@ -703,6 +814,7 @@ mod tests {
                 skill("close", unit(-0.2), 0.1, 0.5),
             ],
             counter_examples: Vec::new(),
+            set_aside: Vec::new(),
         };
         // Both are within 0.1 of the query, but it is much nearer `open`.
         let query = unit(0.15);

@@ -29,7 +29,8 @@ mod weights;
 pub use args::{Argument, extract_argument};
 pub use conformal::{
     Candidate, ConformalOptions, CounterExample, Decision, PlannerReason, Router, RouterSkill,
-    Routing, calibrate, conformal_quantile, relative_score, score,
+    Routing, SetAside, calibrate, conformal_quantile, relative_score, score,
+    screen_counter_examples,
 };
 pub use encoder::{
     EMBEDDING_DIM, Embedding, Encoder, MAX_TOKENS, MODEL_PACKAGE, cosine, default_model_dir,

@@ -7,6 +7,7 @@ use sha2::{Digest, Sha256};
 
 use crate::{
     ConformalOptions, CounterExample, Embedding, Encoder, LanguageError, Router, calibrate,
+    screen_counter_examples,
 };
 
 /// Sentences embedded per forward pass when calibrating.
@@ -77,15 +78,26 @@ fn embed_cached(
 }
 
 /// Embeds (or loads) every skill's utterances and counter-examples and calibrates a
-/// router on them.
+/// router on them; counter-examples that would refuse a skill's own utterance are set
+/// aside (`Router::set_aside`).
 pub fn router_for(
     skills: &[Skill],
     encoder: &Encoder,
     cache_dir: &Path,
     options: &ConformalOptions,
 ) -> Result<Router, LanguageError> {
-    let router = calibrate(&embed_utterances(skills, encoder, cache_dir)?, options)?;
-    Ok(router.with_counter_examples(embed_counter_examples(skills, encoder, cache_dir)?))
+    let utterances = embed_utterances(skills, encoder, cache_dir)?;
+    let router = calibrate(&utterances, options)?;
+    let with_texts: Vec<(String, Vec<Embedding>, Vec<String>)> = utterances
+        .into_iter()
+        .zip(skills)
+        .map(|((id, embeddings), skill)| (id, embeddings, skill.utterances.clone()))
+        .collect();
+    let (kept, set_aside) = screen_counter_examples(
+        &with_texts,
+        embed_counter_examples(skills, encoder, cache_dir)?,
+    );
+    Ok(router.with_counter_examples(kept, set_aside))
 }
 
 fn cache_path(dir: &Path, id: &str, utterances: &[String]) -> PathBuf {
