@@ -30,3 +30,28 @@ planner:
       plan:
         - {action: pick_bottle}
         - {action: place_bottle}
+    - query: "Move the bottle from the table to its target"
+      thinking: "the bottle is not in hand: pick it by its handle, then place it upright on the target"
+      plan:
+        - {action: pick_bottle}
+        - {action: place_bottle}
+    - query: "Bring the bottle from the bench over to its mark"
+      thinking: "the bottle is not in hand: pick it by its handle, then place it upright on the target"
+      plan:
+        - {action: pick_bottle}
+        - {action: place_bottle}
+    - query: "Carry the jug from the counter to the target"
+      thinking: "the bottle is not in hand: pick it by its handle, then place it upright on the target"
+      plan:
+        - {action: pick_bottle}
+        - {action: place_bottle}
+    - query: "Transfer the bottle from the bench to its target"
+      thinking: "the bottle is not in hand: pick it by its handle, then place it upright on the target"
+      plan:
+        - {action: pick_bottle}
+        - {action: place_bottle}
+    - query: "Relocate the flask to its mark"
+      thinking: "the bottle is not in hand: pick it by its handle, then place it upright on the target"
+      plan:
+        - {action: pick_bottle}
+        - {action: place_bottle}

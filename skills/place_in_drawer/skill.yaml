@@ -70,6 +70,14 @@ planner:
             - {action: pick_cube, object: each}
             - {action: place_in_drawer}
         - {action: close_drawer}
+    - query: "Hide the red cube in the drawer"
+      thinking: "the drawer must be open first: grab the handle, open it, pick the red cube, place it in the drawer, close it"
+      plan:
+        - {action: grab_handle}
+        - {action: open_drawer}
+        - {action: pick_cube, object: red}
+        - {action: place_in_drawer}
+        - {action: close_drawer}
 # The world a simulator starts this skill in: the drawer open 21 cm, as open_drawer leaves it, a cube in the hand.
 simulation:
   scene: drawer

@@ -124,9 +124,10 @@ pub(crate) fn prepare(cli: &Cli, args: &RouterArgs) -> anyhow::Result<Language> 
     })
 }
 
-/// Warns of each counter-example the router does not use, and why.
+/// Warns of each line of a `counter_examples.txt` the router does not use, and why. A
+/// multi-step planner example set aside stays the planner's example: no warning.
 pub(crate) fn print_set_aside(router: &Router) {
-    for aside in &router.set_aside {
+    for aside in router.set_aside.iter().filter(|a| !a.multi_step) {
         eprintln!(
             "warning: skills/{}/{}: \"{}\" is not used: it is nearer {}'s own \"{}\" than the other utterances of {} are",
             aside.skill,

@@ -212,7 +212,8 @@ pub(crate) fn planner(args: &LlmArgs) -> anyhow::Result<Planner> {
 /// and a scope check. A request is out of scope when its best conformal score over every
 /// skill (1 − max cosine to the skill's utterances) and over the planner examples'
 /// queries is above the `1 − alpha` conformal quantile of the skills' own calibration
-/// scores: at least that share of in-scope utterances would pass.
+/// scores: at least that share of in-scope utterances would pass. It is out of scope
+/// too when a skill's counter-example (`counter_examples.txt`) is at least as near.
 pub(crate) struct LanguageGuide {
     encoder: Arc<Encoder>,
     pub(crate) router: Router,
@@ -315,10 +316,24 @@ impl Guide for LanguageGuide {
             }
             _ => (skill_best.0, format!("skill `{}`", skill_best.1)),
         };
-        (best > self.scope_threshold).then(|| {
-            format!(
+        if best > self.scope_threshold {
+            return Some(format!(
                 "out of scope: the nearest thing I know ({nearest}) scores {best:.3}, above the scope threshold {:.3}",
                 self.scope_threshold
+            ));
+        }
+        // A request a skill lists as out of scope, at least as near as anything it does.
+        let refusal = self
+            .router
+            .counter_examples
+            .iter()
+            .filter(|c| !c.multi_step)
+            .map(|c| (1.0 - cosine(&c.embedding, &embedding), c))
+            .min_by(|a, b| a.0.total_cmp(&b.0))?;
+        (refusal.0 <= best).then(|| {
+            format!(
+                "out of scope: as near `{}`'s counter-example \"{}\" ({:.3}) as the nearest thing I do ({nearest}, {best:.3})",
+                refusal.1.skill, refusal.1.text, refusal.0
             )
         })
     }

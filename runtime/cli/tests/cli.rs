@@ -791,6 +791,22 @@ fn an_out_of_scope_request_is_refused_and_no_script_is_saved() {
     let stdout = text(&plan.stdout);
     assert!(stdout.contains("refused"), "{stdout}");
     assert!(stdout.contains("out of scope"), "{stdout}");
+    // Near a skill's words, but one of its counter-examples is nearer.
+    let flung = drom(
+        home.path(),
+        &root().join("skills"),
+        &[
+            "plan",
+            "fling the red cube across the room",
+            "--scripts",
+            scripts.to_str().unwrap(),
+            "--scene",
+            scene.to_str().unwrap(),
+        ],
+    );
+    assert!(!flung.status.success());
+    let stdout = text(&flung.stdout);
+    assert!(stdout.contains("counter-example"), "{stdout}");
     assert!(!scripts.join("plans").exists(), "nothing saved");
 }
 

@@ -20,7 +20,8 @@
 //!
 //! Similarity alone cannot tell "throw the red cube" from "lift the red cube", nor
 //! "move the battery to its dock" (pick, then place) from "put the battery on its dock".
-//! Skills may list *counter-examples*: requests near them that they must not take alone.
+//! Skills may list *counter-examples*: requests near them that they must not take alone
+//! (their `counter_examples.txt`, and the queries of their multi-step planner examples).
 //! A skill whose nearest example is no nearer the query than the nearest counter-example
 //! (of any skill) leaves the set, so the request goes on to the planner, which refuses it
 //! or plans it. This can only shrink sets: coverage drops by the share of in-scope
@@ -104,6 +105,10 @@ pub struct CounterExample {
     pub text: String,
     /// Its embedding.
     pub embedding: Embedding,
+    /// A multi-step planner example (the planner plans it) rather than a request no
+    /// skill serves (the planner refuses it).
+    #[serde(default)]
+    pub multi_step: bool,
 }
 
 /// A counter-example the router does not use: it is nearer one of the skills' own
@@ -119,6 +124,10 @@ pub struct SetAside {
     pub against_skill: String,
     /// That utterance.
     pub against: String,
+    /// A multi-step planner example's query (still the planner's example), not a line of
+    /// `counter_examples.txt`.
+    #[serde(default)]
+    pub multi_step: bool,
 }
 
 /// Splits counter-examples into those that refuse none of the skills' own utterances
@@ -168,6 +177,7 @@ pub fn screen_counter_examples(
                 text: counter.text,
                 against_skill,
                 against,
+                multi_step: counter.multi_step,
             }),
             None => kept.push(counter),
         }
@@ -747,6 +757,7 @@ mod tests {
                 skill: "lift".into(),
                 text: "throw it".into(),
                 embedding: unit(0.4),
+                multi_step: false,
             }],
             Vec::new(),
         );
@@ -785,6 +796,7 @@ mod tests {
             skill: "lift".into(),
             text: text.into(),
             embedding: unit(y),
+            multi_step: false,
         };
         // "hoist it" (0.5) is 0.4 from its nearest sibling; a counter-example at 0.6 is
         // nearer it than that, one at 1.5 is not nearer any utterance than its sibling.

@@ -31,7 +31,9 @@ pub fn embed_utterances(
         .collect()
 }
 
-/// Every skill's counter-examples, embedded (cached as the utterances are).
+/// Every skill's counter-examples, embedded (cached as the utterances are): the lines of
+/// its `counter_examples.txt`, then the queries of its planner examples of two steps or
+/// more, which the skill's author says need more than the one skill.
 pub fn embed_counter_examples(
     skills: &[Skill],
     encoder: &Encoder,
@@ -39,20 +41,35 @@ pub fn embed_counter_examples(
 ) -> Result<Vec<CounterExample>, LanguageError> {
     let dir = cache_dir.join("language").join("counter_examples");
     let mut out = Vec::new();
-    for skill in skills.iter().filter(|s| !s.counter_examples.is_empty()) {
+    for skill in skills {
         let id = &skill.spec.id.0;
-        let embeddings = embed_cached(&dir, id, &skill.counter_examples, encoder)?;
-        out.extend(
-            skill
-                .counter_examples
-                .iter()
-                .zip(embeddings)
-                .map(|(text, embedding)| CounterExample {
-                    skill: id.clone(),
-                    text: text.clone(),
-                    embedding,
-                }),
-        );
+        let multi_step: Vec<String> = skill
+            .spec
+            .planner_examples
+            .iter()
+            .filter(|example| example.plan.len() >= 2)
+            .map(|example| example.query.clone())
+            .collect();
+        for (texts, key, multi_step) in [
+            (&skill.counter_examples, id.clone(), false),
+            (&multi_step, format!("{id}-plans"), true),
+        ] {
+            if texts.is_empty() {
+                continue;
+            }
+            let embeddings = embed_cached(&dir, &key, texts, encoder)?;
+            out.extend(
+                texts
+                    .iter()
+                    .zip(embeddings)
+                    .map(|(text, embedding)| CounterExample {
+                        skill: id.clone(),
+                        text: text.clone(),
+                        embedding,
+                        multi_step,
+                    }),
+            );
+        }
     }
     Ok(out)
 }
