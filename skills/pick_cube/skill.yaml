@@ -37,14 +37,6 @@ planner:
       thinking: "to pick the red cube I call pick_cube(red)"
       plan:
         - {action: pick_cube, object: red}
-    - query: "Hide the yellow cube"
-      thinking: "hiding a cube means putting it in the drawer: grab the handle, open it, pick the yellow cube, place it in the drawer, close it"
-      plan:
-        - {action: grab_handle}
-        - {action: open_drawer}
-        - {action: pick_cube, object: yellow}
-        - {action: place_in_drawer}
-        - {action: close_drawer}
 # The world a simulator starts this skill in (drom eval sim, demo replay).
 simulation:
   scene: cubes

@@ -70,6 +70,14 @@ planner:
             - {action: pick_cube, object: each}
             - {action: place_in_drawer}
         - {action: close_drawer}
+    - query: "Hide the yellow cube"
+      thinking: "hiding a cube means putting it in the drawer: grab the handle, open it, pick the yellow cube, place it in the drawer, close it"
+      plan:
+        - {action: grab_handle}
+        - {action: open_drawer}
+        - {action: pick_cube, object: yellow}
+        - {action: place_in_drawer}
+        - {action: close_drawer}
     - query: "Hide the red cube in the drawer"
       thinking: "the drawer must be open first: grab the handle, open it, pick the red cube, place it in the drawer, close it"
       plan:
