@@ -35,18 +35,3 @@ planner:
       plan:
         - {action: pick_battery}
         - {action: place_battery}
-    - query: "Bring the battery from the bench to its dock"
-      thinking: "the battery is on the bench: pick it, then place it on the dock"
-      plan:
-        - {action: pick_battery}
-        - {action: place_battery}
-    - query: "Carry the battery over from the workbench to the charger"
-      thinking: "the battery is on the bench: pick it, then place it on the dock"
-      plan:
-        - {action: pick_battery}
-        - {action: place_battery}
-    - query: "Transfer the battery from the workbench to the dock"
-      thinking: "the battery is on the bench: pick it, then place it on the dock"
-      plan:
-        - {action: pick_battery}
-        - {action: place_battery}
