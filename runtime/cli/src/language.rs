@@ -8,8 +8,8 @@ use anyhow::{Context, anyhow};
 use drom_core::skill::{Skill, SkillSet, SlotRole};
 use drom_dataset::drom_home;
 use drom_language::{
-    Argument, ConformalOptions, Decision, Encoder, Router, Routing, default_model_dir,
-    extract_argument, router_for,
+    Argument, ConformalOptions, Decision, Encoder, PlannerReason, Router, Routing,
+    default_model_dir, extract_argument, router_for,
 };
 use serde_json::json;
 
@@ -173,52 +173,15 @@ pub(crate) fn classify_with(
         .ok_or_else(|| anyhow!("no embedding"))?;
     let mut routing = router.route(&embedding);
     if let Decision::Skill { skill } = &routing.decision
-        && let Some(why) = asks_rather_than_requests(text)
+        && let Some((reason, why)) = deferral(skill, skills, encoder, router, objects, text)?
     {
         tracing::debug!(
             skill,
             why,
             request = text,
-            "one skill fits, but this is a question"
+            "one skill fits, but the request goes to the planner"
         );
-        routing.decision = Decision::Planner {
-            reason: drom_language::PlannerReason::NotARequest,
-        };
-    }
-    if let Decision::Skill { skill } = &routing.decision
-        && let Some(why) = unfamiliar_words(text, skills, objects)
-    {
-        tracing::debug!(
-            skill,
-            why,
-            request = text,
-            "one skill fits, but the words are not its"
-        );
-        routing.decision = Decision::Planner {
-            reason: drom_language::PlannerReason::UnfamiliarWords,
-        };
-    }
-    if let Decision::Skill { skill } = &routing.decision
-        && let Some(skill) = skills.get(skill)
-        && let Some(why) = beyond_one_call(text, skill, skills, objects)
-    {
-        tracing::debug!(skill = %skill.spec.id, why, request = text, "one skill fits, but the request asks for more");
-        routing.decision = Decision::Planner {
-            reason: drom_language::PlannerReason::Compound,
-        };
-    }
-    if let Decision::Skill { skill } = &routing.decision
-        && let Some(why) = clauses_ask_for_several(encoder, router, text)?
-    {
-        tracing::debug!(
-            skill,
-            why,
-            request = text,
-            "one skill fits, but its clauses ask for several"
-        );
-        routing.decision = Decision::Planner {
-            reason: drom_language::PlannerReason::Compound,
-        };
+        routing.decision = Decision::Planner { reason };
     }
     let mut args = BTreeMap::new();
     if let Decision::Skill { skill } = &routing.decision
@@ -281,27 +244,16 @@ const MAX_UNFAMILIAR_WORDS: usize = 2;
 
 /// Why `text` is not any skill's wording, if it is not: more than
 /// [`MAX_UNFAMILIAR_WORDS`] of its words (three letters or more; a plural counts as its
-/// singular) appear in no skill's utterances or description nor among the `objects`.
-fn unfamiliar_words(text: &str, skills: &SkillSet, objects: &[String]) -> Option<String> {
-    let words = |t: &str| -> Vec<String> {
-        t.split(|c: char| !c.is_alphabetic())
-            .filter(|w| !w.is_empty())
-            .map(str::to_lowercase)
-            .collect()
-    };
-    let mut known: std::collections::HashSet<String> =
-        objects.iter().map(|o| o.to_lowercase()).collect();
-    for skill in &skills.skills {
-        for line in std::iter::once(&skill.spec.description).chain(&skill.utterances) {
-            known.extend(words(line));
-        }
-    }
-    let familiar = |w: &String| {
-        known.contains(w) || w.strip_suffix('s').is_some_and(|stem| known.contains(stem))
-    };
-    let unfamiliar: Vec<String> = words(text)
-        .into_iter()
-        .filter(|w| w.chars().count() >= 3 && !familiar(w))
+/// singular) are neither in the skills' `vocabulary` nor among the `objects`.
+fn unfamiliar_words(
+    text: &str,
+    vocabulary: &std::collections::BTreeSet<String>,
+    objects: &[String],
+) -> Option<String> {
+    let known =
+        |w: &str| vocabulary.contains(w) || objects.iter().any(|o| o.eq_ignore_ascii_case(w));
+    let unfamiliar: Vec<String> = drom_language::words(text)
+        .filter(|w| w.chars().count() >= 3 && !known(w) && !w.strip_suffix('s').is_some_and(known))
         .collect();
     (unfamiliar.len() > MAX_UNFAMILIAR_WORDS).then(|| {
         format!(
@@ -314,6 +266,30 @@ fn unfamiliar_words(text: &str, skills: &SkillSet, objects: &[String]) -> Option
 
 /// Candidates shown per record of `drom eval language --json`.
 const NEAREST_IN_RECORD: usize = 3;
+
+/// Why a request the router sent to `skill` goes to the planner instead, if it does:
+/// the first of these that holds, cheapest first.
+fn deferral(
+    skill: &str,
+    skills: &SkillSet,
+    encoder: &Encoder,
+    router: &Router,
+    objects: &[String],
+    text: &str,
+) -> anyhow::Result<Option<(PlannerReason, String)>> {
+    if let Some(why) = asks_rather_than_requests(text) {
+        return Ok(Some((PlannerReason::NotARequest, why)));
+    }
+    if let Some(why) = unfamiliar_words(text, &router.vocabulary, objects) {
+        return Ok(Some((PlannerReason::UnfamiliarWords, why)));
+    }
+    if let Some(skill) = skills.get(skill)
+        && let Some(why) = beyond_one_call(text, skill, skills, objects)
+    {
+        return Ok(Some((PlannerReason::Compound, why)));
+    }
+    Ok(clauses_ask_for_several(encoder, router, text)?.map(|why| (PlannerReason::Compound, why)))
+}
 
 /// Words and marks that join the clauses of a request.
 const CLAUSE_JOINERS: [&str; 4] = ["and", "then", "after", "afterwards"];
@@ -899,11 +875,11 @@ mod tests {
 
     #[test]
     fn requests_speaking_of_things_no_skill_does_are_unfamiliar() {
-        let skills = skills();
+        let vocabulary = drom_language::vocabulary(&skills().skills);
         let objects: Vec<String> = DEFAULT_OBJECTS.split(',').map(str::to_owned).collect();
         let foreign = unfamiliar_words(
             "cut the red cube in half with the band saw",
-            &skills,
+            &vocabulary,
             &objects,
         );
         assert!(
@@ -916,7 +892,7 @@ mod tests {
             "",
         ] {
             assert_eq!(
-                unfamiliar_words(familiar, &skills, &objects),
+                unfamiliar_words(familiar, &vocabulary, &objects),
                 None,
                 "{familiar}"
             );

@@ -202,6 +202,9 @@ pub struct Router {
     /// Counter-examples left out because they contradict the skills' own utterances.
     #[serde(default)]
     pub set_aside: Vec<SetAside>,
+    /// Every word (lower case) of the skills' utterances and descriptions.
+    #[serde(default)]
+    pub vocabulary: std::collections::BTreeSet<String>,
 }
 
 /// One skill's verdict on a query.
@@ -377,6 +380,7 @@ pub fn calibrate(
         skills: router_skills,
         counter_examples: Vec::new(),
         set_aside: Vec::new(),
+        vocabulary: Default::default(),
     })
 }
 
@@ -743,6 +747,7 @@ mod tests {
             skills: vec![skill("lift", unit(0.0), 0.2, 0.5)],
             counter_examples: Vec::new(),
             set_aside: Vec::new(),
+            vocabulary: Default::default(),
         };
         let near_the_counter = unit(0.3);
         assert_eq!(
@@ -827,6 +832,7 @@ mod tests {
             ],
             counter_examples: Vec::new(),
             set_aside: Vec::new(),
+            vocabulary: Default::default(),
         };
         // Both are within 0.1 of the query, but it is much nearer `open`.
         let query = unit(0.15);

@@ -37,4 +37,4 @@ pub use encoder::{
 };
 pub use error::LanguageError;
 pub use model::{MiniLm, MiniLmConfig, Products};
-pub use skills::{embed_counter_examples, embed_utterances, router_for};
+pub use skills::{embed_counter_examples, embed_utterances, router_for, vocabulary, words};

@@ -74,6 +74,22 @@ pub fn embed_counter_examples(
     Ok(out)
 }
 
+/// The words of a text as the router compares them: runs of letters, lower case.
+pub fn words(text: &str) -> impl Iterator<Item = String> + '_ {
+    text.split(|c: char| !c.is_alphabetic())
+        .filter(|w| !w.is_empty())
+        .map(str::to_lowercase)
+}
+
+/// Every word of the skills' utterances and descriptions.
+pub fn vocabulary(skills: &[Skill]) -> std::collections::BTreeSet<String> {
+    skills
+        .iter()
+        .flat_map(|skill| std::iter::once(&skill.spec.description).chain(&skill.utterances))
+        .flat_map(|line| words(line))
+        .collect()
+}
+
 fn embed_cached(
     dir: &Path,
     id: &str,
@@ -114,7 +130,9 @@ pub fn router_for(
         &with_texts,
         embed_counter_examples(skills, encoder, cache_dir)?,
     );
-    Ok(router.with_counter_examples(kept, set_aside))
+    let mut router = router.with_counter_examples(kept, set_aside);
+    router.vocabulary = vocabulary(skills);
+    Ok(router)
 }
 
 fn cache_path(dir: &Path, id: &str, utterances: &[String]) -> PathBuf {
