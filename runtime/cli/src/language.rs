@@ -166,8 +166,7 @@ pub(crate) fn classify_with(
     objects: &[String],
     text: &str,
 ) -> anyhow::Result<Classified> {
-    let embedding = encoder
-        .encode(&[text])?
+    let embedding = drom_language::embed_requests(encoder, &[text])?
         .into_iter()
         .next()
         .ok_or_else(|| anyhow!("no embedding"))?;
@@ -335,7 +334,10 @@ fn clauses_ask_for_several(
     }
     let texts: Vec<&str> = clauses.iter().map(String::as_str).collect();
     let mut routed: Vec<(&str, String)> = Vec::new();
-    for (clause, embedding) in texts.iter().zip(encoder.encode(&texts)?) {
+    for (clause, embedding) in texts
+        .iter()
+        .zip(drom_language::embed_requests(encoder, &texts)?)
+    {
         if let Decision::Skill { skill } = router.route(&embedding).decision
             && !routed.iter().any(|(_, s)| *s == skill)
         {

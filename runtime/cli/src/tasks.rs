@@ -263,7 +263,7 @@ impl LanguageGuide {
             }
         }
         if !missing.is_empty() {
-            let embeddings = self.encoder.encode(&missing).ok()?;
+            let embeddings = drom_language::embed_requests(&self.encoder, &missing).ok()?;
             for (text, embedding) in missing.iter().zip(embeddings) {
                 cache.insert((*text).to_string(), embedding);
             }

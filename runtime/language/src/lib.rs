@@ -7,6 +7,8 @@
 //!   utterances (paper §3.2.1): a query's prediction set, its scores against every
 //!   skill's threshold, and the [`Decision`] (one skill, or the planner).
 //! - [`extract_argument`]: the object a single-skill request names, or why none.
+//! - [`embed_requests`]: requests and utterances embedded as the router compares them
+//!   ([`routing_text`]: the courtesy around the command left out).
 //!
 //! ```no_run
 //! use drom_language::{Encoder, default_model_dir};
@@ -25,6 +27,7 @@ mod error;
 mod model;
 mod skills;
 mod weights;
+mod wording;
 
 pub use args::{Argument, extract_argument};
 pub use conformal::{
@@ -37,4 +40,7 @@ pub use encoder::{
 };
 pub use error::LanguageError;
 pub use model::{MiniLm, MiniLmConfig, Products};
-pub use skills::{embed_counter_examples, embed_utterances, router_for, vocabulary, words};
+pub use skills::{
+    embed_counter_examples, embed_requests, embed_utterances, router_for, vocabulary, words,
+};
+pub use wording::routing_text;

@@ -7,13 +7,17 @@ use sha2::{Digest, Sha256};
 
 use crate::{
     ConformalOptions, CounterExample, Embedding, Encoder, LanguageError, Router, calibrate,
-    screen_counter_examples,
+    routing_text, screen_counter_examples,
 };
+
+/// Changes when the text embedded for a line changes ([`routing_text`]), so that cached
+/// embeddings of the old texts are not reused.
+const WORDING_VERSION: &[u8] = b"routing-text-1";
 
 /// Sentences embedded per forward pass when calibrating.
 const BATCH: usize = 32;
 
-/// Each skill's utterance embeddings, from `cache_dir` when the utterances are unchanged
+/// Each skill's utterance embeddings ([`embed_requests`]), from `cache_dir` when the utterances are unchanged
 /// (the file name carries a hash of the model and the text), else computed and stored.
 pub fn embed_utterances(
     skills: &[Skill],
@@ -105,9 +109,23 @@ fn embed_cached(
         return Ok(embeddings);
     }
     let texts: Vec<&str> = texts.iter().map(String::as_str).collect();
-    let embeddings = encoder.encode_all(&texts, BATCH)?;
+    let embeddings = embed_requests(encoder, &texts)?;
     store(&path, &embeddings)?;
     Ok(embeddings)
+}
+
+/// Embeds requests (or utterances, or counter-examples) as the router compares them:
+/// each as its [`routing_text`], in batches.
+///
+/// ```no_run
+/// # let encoder = drom_language::Encoder::load("model".as_ref(), &burn::prelude::Device::flex()).unwrap();
+/// let both = drom_language::embed_requests(&encoder, &["Could you open the drawer?", "open the drawer"]).unwrap();
+/// assert_eq!(both[0], both[1]);
+/// ```
+pub fn embed_requests(encoder: &Encoder, texts: &[&str]) -> Result<Vec<Embedding>, LanguageError> {
+    let cores: Vec<String> = texts.iter().map(|t| routing_text(t)).collect();
+    let cores: Vec<&str> = cores.iter().map(String::as_str).collect();
+    encoder.encode_all(&cores, BATCH)
 }
 
 /// Embeds (or loads) every skill's utterances and counter-examples and calibrates a
@@ -138,6 +156,7 @@ pub fn router_for(
 fn cache_path(dir: &Path, id: &str, utterances: &[String]) -> PathBuf {
     let mut hasher = Sha256::new();
     hasher.update(crate::encoder::MODEL_SHA256.as_bytes());
+    hasher.update(WORDING_VERSION);
     for u in utterances {
         hasher.update(u.as_bytes());
         hasher.update([0u8]);
