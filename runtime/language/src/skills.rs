@@ -12,7 +12,7 @@ use crate::{
 
 /// Changes when the text embedded for a line changes ([`routing_text`]), so that cached
 /// embeddings of the old texts are not reused.
-const WORDING_VERSION: &[u8] = b"routing-text-1";
+const WORDING_VERSION: &[u8] = b"routing-text-2";
 
 /// Sentences embedded per forward pass when calibrating.
 const BATCH: usize = 32;

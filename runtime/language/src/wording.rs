@@ -39,10 +39,14 @@ const OPENINGS: [&str; 27] = [
     "ok",
 ];
 
-/// Endings of the same kind.
-const ENDINGS: [&str; 10] = [
+/// Endings of the same kind, tag questions among them ("…, would you?").
+const ENDINGS: [&str; 14] = [
     "if you could",
     "if you can",
+    "would you",
+    "could you",
+    "will you",
+    "can you",
     "right now",
     "thank you",
     "for me",
@@ -116,6 +120,10 @@ mod tests {
             ("hey robot, stir the bowl, thank you!", "stir the bowl"),
             ("Close the drawer, pls.", "close the drawer"),
             ("I need you to hold the handle", "hold the handle"),
+            (
+                "park the cube in the drawer, would you?",
+                "park the cube in the drawer",
+            ),
         ] {
             assert_eq!(routing_text(text), core, "{text}");
         }
