@@ -38,7 +38,7 @@ pub struct RouterArgs {
     #[arg(long, default_value_t = 0.4)]
     calibration_fraction: f64,
     /// Softmax temperature of the relative score that resolves a set of several skills.
-    #[arg(long, default_value_t = 0.05, value_parser = parse_temperature)]
+    #[arg(long, default_value_t = 0.4, value_parser = parse_temperature)]
     temperature: f64,
     /// Send every set of several skills to the planner instead of resolving it by the
     /// relative score (the paper's rule).
@@ -77,7 +77,7 @@ fn parse_temperature(text: &str) -> Result<f64, String> {
     match text.trim().parse::<f64>() {
         Ok(t) if t.is_finite() && t > 0.0 => Ok(t),
         _ => Err(format!(
-            "`{text}` is not a temperature (a number above 0, e.g. 0.05)"
+            "`{text}` is not a temperature (a number above 0, e.g. 0.4)"
         )),
     }
 }

@@ -13,10 +13,11 @@
 //! nearer "close the drawer" than most rewordings of itself), so a set often holds
 //! several skills for a plain single-skill request. A set of several is resolved by a
 //! second conformal score, calibrated the same way: the *relative* score
-//! `1 − softmax(max cos / T)` of the skill among all skills, i.e. how much nearer the
-//! query is to this skill's examples than to any other's. When exactly one member of
-//! the set is also within its relative threshold, the request routes to it; otherwise
-//! it stays ambiguous. The set itself, and so its coverage, is unchanged.
+//! `1 − softmax(probe / T)` of the skill among all skills, where the [`Probe`] is a
+//! ridge classifier fitted on every skill's utterances, i.e. how much more the query is
+//! like this skill than any other. When exactly one member of the set is also within its
+//! relative threshold, the request routes to it; otherwise it stays ambiguous. The set
+//! itself, and so its coverage, is unchanged.
 //!
 //! Similarity alone cannot tell "throw the red cube" from "lift the red cube", nor
 //! "move the battery to its dock" (pick, then place) from "put the battery on its dock".
@@ -31,6 +32,7 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
+use crate::probe::{Probe, RIDGE};
 use crate::{Embedding, LanguageError, cosine};
 
 /// Quantile levels that describe a score distribution for clustering.
@@ -54,7 +56,8 @@ pub struct ConformalOptions {
     /// Score every utterance against all the skill's others (jackknife) and keep every
     /// utterance as an example, instead of a held-back split.
     pub leave_one_out: bool,
-    /// Softmax temperature of the relative score (in cosine units).
+    /// Softmax temperature of the relative score (in units of the probe's outputs,
+    /// which are near 1 for a query's skill and near −1 for the others).
     pub temperature: f64,
     /// Resolve a set of several skills by the relative score.
     pub resolve: bool,
@@ -69,7 +72,7 @@ impl Default for ConformalOptions {
             min_calibration: 5,
             n_clusters: None,
             leave_one_out: false,
-            temperature: 0.05,
+            temperature: 0.4,
             resolve: true,
         }
     }
@@ -205,6 +208,10 @@ pub struct Router {
     /// Every word (lower case) of the skills' utterances and descriptions.
     #[serde(default)]
     pub vocabulary: std::collections::BTreeSet<String>,
+    /// The classifier behind the relative score; without one (a router built by hand)
+    /// the relative score compares the skills' nearest-example similarities.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub probe: Option<Probe>,
 }
 
 /// One skill's verdict on a query.
@@ -222,7 +229,7 @@ pub struct Candidate {
     /// when one is and the score is within the threshold: why it is not in the set.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub countered_by: Option<String>,
-    /// The relative score: `1 − softmax(max cos / T)` of this skill among all.
+    /// The relative score: `1 − softmax(probe / T)` of this skill among all.
     pub relative_score: f64,
     /// The skill's relative threshold.
     pub relative_threshold: f64,
@@ -315,6 +322,18 @@ pub fn calibrate(
             }
         });
     }
+    // The probe learns from every utterance; an utterance is calibrated with the outputs
+    // of the probe fitted without it (its row of the closed-form leave-one-out).
+    let classes: Vec<&[Embedding]> = skills.iter().map(|(_, e)| e.as_slice()).collect();
+    let (probe, held_out_outputs) = Probe::fit(&classes, RIDGE).unzip();
+    let offsets: Vec<usize> = skills
+        .iter()
+        .scan(0, |start, (_, embeddings)| {
+            let here = *start;
+            *start += embeddings.len();
+            Some(here)
+        })
+        .collect();
     let mut router_skills = Vec::with_capacity(skills.len());
     for (own, ((id, embeddings), split)) in skills.iter().zip(&splits).enumerate() {
         let (calibration_scores, relative_scores): (Vec<f64>, Vec<f64>) = split
@@ -337,9 +356,13 @@ pub fn calibrate(
                         )
                     })
                     .collect();
+                let affinities = match &held_out_outputs {
+                    Some(outputs) => outputs[offsets[own] + i].clone(),
+                    None => similarities.clone(),
+                };
                 (
                     1.0 - similarities[own],
-                    relative_score(&similarities, own, options.temperature),
+                    relative_score(&affinities, own, options.temperature),
                 )
             })
             .unzip();
@@ -381,6 +404,7 @@ pub fn calibrate(
         counter_examples: Vec::new(),
         set_aside: Vec::new(),
         vocabulary: Default::default(),
+        probe,
     })
 }
 
@@ -400,14 +424,12 @@ fn max_similarity<'a>(query: &[f32], examples: impl Iterator<Item = &'a Embeddin
     )
 }
 
-/// `1 − softmax(similarities / T)[own]`: near 0 when skill `own` is clearly the nearest,
-/// near 1 when another skill's examples are clearly nearer.
-pub fn relative_score(similarities: &[f64], own: usize, temperature: f64) -> f64 {
-    let best = similarities
-        .iter()
-        .copied()
-        .fold(f64::NEG_INFINITY, f64::max);
-    let weights: Vec<f64> = similarities
+/// `1 − softmax(affinities / T)[own]`: near 0 when skill `own` is clearly the one the
+/// query is like (by the probe's outputs, or by the similarities of the skills' nearest
+/// examples), near 1 when another skill clearly is.
+pub fn relative_score(affinities: &[f64], own: usize, temperature: f64) -> f64 {
+    let best = affinities.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let weights: Vec<f64> = affinities
         .iter()
         .map(|s| ((s - best) / temperature).exp())
         .collect();
@@ -443,6 +465,10 @@ impl Router {
             .iter()
             .map(|c| (c, f64::from(cosine(query, &c.embedding))))
             .max_by(|a, b| a.1.total_cmp(&b.1));
+        let affinities = match &self.probe {
+            Some(probe) => probe.outputs(query),
+            None => similarities.clone(),
+        };
         let mut candidates: Vec<Candidate> = self
             .skills
             .iter()
@@ -459,7 +485,7 @@ impl Router {
                     threshold: s.threshold,
                     in_set: within && countered_by.is_none(),
                     countered_by,
-                    relative_score: relative_score(&similarities, i, self.temperature),
+                    relative_score: relative_score(&affinities, i, self.temperature),
                     relative_threshold: s.relative_threshold,
                 }
             })
@@ -748,6 +774,7 @@ mod tests {
             counter_examples: Vec::new(),
             set_aside: Vec::new(),
             vocabulary: Default::default(),
+            probe: None,
         };
         let near_the_counter = unit(0.3);
         assert_eq!(
@@ -833,6 +860,7 @@ mod tests {
             counter_examples: Vec::new(),
             set_aside: Vec::new(),
             vocabulary: Default::default(),
+            probe: None,
         };
         // Both are within 0.1 of the query, but it is much nearer `open`.
         let query = unit(0.15);
@@ -864,6 +892,44 @@ mod tests {
                 reason: PlannerReason::Ambiguous
             }
         );
+    }
+
+    #[test]
+    fn the_relative_score_follows_the_probe_over_a_stray_example() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let axis = |i: usize| -> Embedding { (0..8).map(|d| f32::from(d == i)).collect() };
+        let toward = |from: &Embedding, to: &Embedding, t: f32| -> Embedding {
+            let v: Vec<f32> = from.iter().zip(to).map(|(a, b)| a + t * b).collect();
+            let n = v.iter().map(|x| x * x).sum::<f32>().sqrt();
+            v.into_iter().map(|x| x / n).collect()
+        };
+        let mut lift: Vec<Embedding> = (0..30).map(|_| sample(&mut rng, &axis(0), 0.3)).collect();
+        let mut press: Vec<Embedding> = (0..30).map(|_| sample(&mut rng, &axis(1), 0.3)).collect();
+        // One of `press`'s examples strays into `lift`'s region.
+        let query = toward(&axis(0), &axis(2), 0.35);
+        press.push(toward(&axis(0), &axis(2), 0.3));
+        lift.retain(|e| cosine(e, &query) < cosine(&press[30], &query));
+        let skills = vec![("lift".to_owned(), lift), ("press".to_owned(), press)];
+        let mut router = calibrate(&skills, &ConformalOptions::default()).unwrap();
+        assert!(router.probe.is_some());
+        let relative = |router: &Router| {
+            let routing = router.route(&query);
+            let of = |id: &str| {
+                routing
+                    .candidates
+                    .iter()
+                    .find(|c| c.skill == id)
+                    .map(|c| c.relative_score)
+                    .unwrap()
+            };
+            (of("lift"), of("press"))
+        };
+        let (lift_score, press_score) = relative(&router);
+        assert!(lift_score < press_score, "{lift_score} {press_score}");
+        // By the nearest examples alone, the stray example would win.
+        router.probe = None;
+        let (lift_score, press_score) = relative(&router);
+        assert!(lift_score > press_score, "{lift_score} {press_score}");
     }
 
     #[test]

@@ -25,6 +25,7 @@ mod conformal;
 mod encoder;
 mod error;
 mod model;
+mod probe;
 mod skills;
 mod weights;
 mod wording;
@@ -40,6 +41,7 @@ pub use encoder::{
 };
 pub use error::LanguageError;
 pub use model::{MiniLm, MiniLmConfig, Products};
+pub use probe::Probe;
 pub use skills::{
     embed_counter_examples, embed_requests, embed_utterances, router_for, vocabulary, words,
 };
