@@ -508,9 +508,11 @@ pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
             (None, true) => "  in set".to_owned(),
             (None, false) => String::new(),
         };
+        // A query worded as one of the examples scores a rounding error below zero.
+        let score = c.score.max(0.0);
         println!(
             "{:<16} {:>7.4} {:>9.4} {:>8.4} {:>9.4}{mark}",
-            c.skill, c.score, c.threshold, c.relative_score, c.relative_threshold,
+            c.skill, score, c.threshold, c.relative_score, c.relative_threshold,
         );
     }
     println!("({elapsed_ms:.1} ms)");
