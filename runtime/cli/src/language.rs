@@ -266,6 +266,65 @@ fn unfamiliar_words(
 /// Candidates shown per record of `drom eval language --json`.
 const NEAREST_IN_RECORD: usize = 3;
 
+/// Words that can open a request without naming its action: pronouns, articles,
+/// adverbs of manner, particles that say where ("on the blue one"), and verbs that ask
+/// or that only carry another word's action ("I'd like the cup lifted", "give the
+/// drawer a pull", "make sure the drawer ends up closed").
+#[rustfmt::skip]
+const NOT_THE_ACTION: [&str; 48] = [
+    "i", "d", "m", "ll", "ve", "re", "s", "you", "we", "it", "they", "us", "let", "the",
+    "a", "an", "this", "that", "my", "your", "its", "so", "also", "again", "first",
+    "quickly", "carefully", "gently", "like", "want", "need", "give", "make", "sure", "be",
+    "get", "go", "do", "on", "up", "in", "into", "over", "down", "out", "off", "back",
+    "there",
+];
+
+/// A word and its likely stems (-s, -es, -ed, -d, -ing off, a final e off or on, a
+/// doubled consonant single), so that "pressing", "presses" and "press" meet.
+fn word_forms(word: &str) -> Vec<String> {
+    let mut forms = vec![word.to_owned()];
+    if let Some(stem) = word.strip_suffix('e') {
+        forms.push(stem.to_owned());
+    }
+    for suffix in ["ing", "ed", "es", "s", "d"] {
+        if let Some(stem) = word.strip_suffix(suffix)
+            && stem.chars().count() >= 3
+        {
+            forms.push(stem.to_owned());
+            forms.push(format!("{stem}e"));
+            let chars: Vec<char> = stem.chars().collect();
+            if chars.len() >= 2 && chars[chars.len() - 1] == chars[chars.len() - 2] {
+                forms.push(chars[..chars.len() - 1].iter().collect());
+            }
+        }
+    }
+    forms
+}
+
+/// Why `text` may not ask for `skill`'s action, if it may not: the first word of its
+/// routing text that is not in [`NOT_THE_ACTION`] nor one of the scene's `objects`
+/// appears in none of the skill's utterances or its description, in any of its forms
+/// ([`word_forms`]). Similarity weighs the object phrase over the verb, so "crush the
+/// red cube" lands near `pick_cube`; that the skill's examples never open so is the
+/// sign its action is another's.
+fn unfamiliar_opening(text: &str, skill: &Skill, objects: &[String]) -> Option<String> {
+    let core = drom_language::routing_text(text);
+    let opening = drom_language::words(&core).find(|w| {
+        !NOT_THE_ACTION.contains(&w.as_str()) && !objects.iter().any(|o| o.eq_ignore_ascii_case(w))
+    })?;
+    let forms = word_forms(&opening);
+    let known = std::iter::once(&skill.spec.description)
+        .chain(&skill.utterances)
+        .flat_map(|line| drom_language::words(line))
+        .any(|w| word_forms(&w).iter().any(|f| forms.contains(f)));
+    (!known).then(|| {
+        format!(
+            "it opens with `{opening}`, which none of `{}`'s examples use",
+            skill.spec.id.0
+        )
+    })
+}
+
 /// Why a request the router sent to `skill` goes to the planner instead, if it does:
 /// the first of these that holds, cheapest first.
 fn deferral(
@@ -281,6 +340,11 @@ fn deferral(
     }
     if let Some(why) = unfamiliar_words(text, &router.vocabulary, objects) {
         return Ok(Some((PlannerReason::UnfamiliarWords, why)));
+    }
+    if let Some(skill) = skills.get(skill)
+        && let Some(why) = unfamiliar_opening(text, skill, objects)
+    {
+        return Ok(Some((PlannerReason::UnfamiliarAction, why)));
     }
     if let Some(skill) = skills.get(skill)
         && let Some(why) = beyond_one_call(text, skill, skills, objects)
@@ -476,6 +540,8 @@ pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
                     "a question about the world, not a request for an action",
                 drom_language::PlannerReason::UnfamiliarWords =>
                     "one skill is near, but the request speaks of things no skill does",
+                drom_language::PlannerReason::UnfamiliarAction =>
+                    "one skill is near, but the request opens with a word its examples never use",
             }
         ),
     }
@@ -901,6 +967,51 @@ mod tests {
                 "{familiar}"
             );
         }
+    }
+
+    #[test]
+    fn a_request_opening_with_a_word_foreign_to_its_skill_is_not_the_skills() {
+        let skills = skills();
+        let objects: Vec<String> = DEFAULT_OBJECTS.split(',').map(str::to_owned).collect();
+        let pick_cube = skills.get("pick_cube").unwrap();
+        let foreign = unfamiliar_opening("Could you crush the red cube?", pick_cube, &objects);
+        assert!(
+            foreign.as_deref().is_some_and(|w| w.contains("`crush`")),
+            "{foreign:?}"
+        );
+        for familiar in [
+            "pick up the red cube",
+            "please, picking up the blue cube is next",
+            "I'd like the green cube lifted",
+            "red one, lift it",
+            "",
+        ] {
+            assert_eq!(
+                unfamiliar_opening(familiar, pick_cube, &objects),
+                None,
+                "{familiar}"
+            );
+        }
+        let button = skills.get("button").unwrap();
+        assert_eq!(
+            unfamiliar_opening("Pressing the button", button, &objects),
+            None
+        );
+    }
+
+    #[test]
+    fn word_forms_meet_across_inflections() {
+        let meet = |a: &str, b: &str| word_forms(a).iter().any(|f| word_forms(b).contains(f));
+        for (a, b) in [
+            ("pressing", "press"),
+            ("presses", "press"),
+            ("placing", "place"),
+            ("dropped", "drop"),
+            ("lifted", "lift"),
+        ] {
+            assert!(meet(a, b), "{a} / {b}");
+        }
+        assert!(!meet("crush", "pick"));
     }
 
     #[test]

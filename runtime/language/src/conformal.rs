@@ -269,6 +269,9 @@ pub enum PlannerReason {
     /// One skill fits, but the request speaks of several things that none of the skills'
     /// examples mention ("unscrew the button from the panel and replace it").
     UnfamiliarWords,
+    /// One skill fits, but the request opens with a word none of that skill's examples
+    /// use ("crush the red cube", near `pick_cube`): its action may not be the skill's.
+    UnfamiliarAction,
 }
 
 /// A routed query: the set, every score against its threshold, the decision.
