@@ -326,7 +326,9 @@ fn unfamiliar_opening(text: &str, skill: &Skill, objects: &[String]) -> Option<S
 }
 
 /// Why a request the router sent to `skill` goes to the planner instead, if it does:
-/// the first of these that holds, cheapest first.
+/// the first of these that holds, cheapest first, except that a request asking for
+/// several calls is said to be compound before its opening is judged (a multi-step
+/// request often opens with another skill's verb).
 fn deferral(
     skill: &str,
     skills: &SkillSet,
@@ -341,17 +343,16 @@ fn deferral(
     if let Some(why) = unfamiliar_words(text, &router.vocabulary, objects) {
         return Ok(Some((PlannerReason::UnfamiliarWords, why)));
     }
-    if let Some(skill) = skills.get(skill)
-        && let Some(why) = unfamiliar_opening(text, skill, objects)
-    {
-        return Ok(Some((PlannerReason::UnfamiliarAction, why)));
-    }
-    if let Some(skill) = skills.get(skill)
-        && let Some(why) = beyond_one_call(text, skill, skills, objects)
-    {
+    let Some(skill) = skills.get(skill) else {
+        return Ok(None);
+    };
+    if let Some(why) = beyond_one_call(text, skill, skills, objects) {
         return Ok(Some((PlannerReason::Compound, why)));
     }
-    Ok(clauses_ask_for_several(encoder, router, text)?.map(|why| (PlannerReason::Compound, why)))
+    if let Some(why) = clauses_ask_for_several(encoder, router, text)? {
+        return Ok(Some((PlannerReason::Compound, why)));
+    }
+    Ok(unfamiliar_opening(text, skill, objects).map(|why| (PlannerReason::UnfamiliarAction, why)))
 }
 
 /// Words and marks that join the clauses of a request.

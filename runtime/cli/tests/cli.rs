@@ -232,7 +232,8 @@ fn classify_routes_plain_requests_and_sends_the_impossible_to_the_planner() {
         flung["candidates"][0]["countered_by"], "throw the red cube across the room",
         "{flung}"
     );
-    let question = classify(home.path(), "is the drawer open?");
+    // Within `button`'s threshold, but a question.
+    let question = classify(home.path(), "is the button pressed?");
     assert_eq!(
         question["decision"]["reason"], "not_a_request",
         "{question}"
