@@ -343,30 +343,29 @@ pub fn calibrate(
             .held
             .iter()
             .map(|&(i, excluded)| {
-                let similarities: Vec<f64> = splits
-                    .iter()
-                    .enumerate()
-                    .map(|(k, other)| {
-                        let skip = if k == own { excluded } else { None };
-                        max_similarity(
-                            &embeddings[i],
-                            other
-                                .examples
-                                .iter()
-                                .enumerate()
-                                .filter(|(j, _)| Some(*j) != skip)
-                                .map(|(_, e)| e),
-                        )
-                    })
-                    .collect();
-                let affinities = match &held_out_outputs {
-                    Some(outputs) => outputs[offsets[own] + i].clone(),
-                    None => similarities.clone(),
+                let similarity_to = |k: usize| {
+                    let skip = if k == own { excluded } else { None };
+                    max_similarity(
+                        &embeddings[i],
+                        splits[k]
+                            .examples
+                            .iter()
+                            .enumerate()
+                            .filter(|(j, _)| Some(*j) != skip)
+                            .map(|(_, e)| e),
+                    )
                 };
-                (
-                    1.0 - similarities[own],
-                    relative_score(&affinities, own, options.temperature),
-                )
+                // With the probe only the own skill's similarity is needed.
+                let relative = match &held_out_outputs {
+                    Some(outputs) => {
+                        relative_score(&outputs[offsets[own] + i], own, options.temperature)
+                    }
+                    None => {
+                        let all: Vec<f64> = (0..splits.len()).map(similarity_to).collect();
+                        relative_score(&all, own, options.temperature)
+                    }
+                };
+                (1.0 - similarity_to(own), relative)
             })
             .unzip();
         router_skills.push(RouterSkill {

@@ -17,8 +17,9 @@ const WORDING_VERSION: &[u8] = b"routing-text-2";
 /// Sentences embedded per forward pass when calibrating.
 const BATCH: usize = 32;
 
-/// Each skill's utterance embeddings ([`embed_requests`]), from `cache_dir` when the utterances are unchanged
-/// (the file name carries a hash of the model and the text), else computed and stored.
+/// Each skill's utterance embeddings ([`embed_requests`]), from `cache_dir` when the
+/// utterances are unchanged (the file name carries a hash of the model and the text),
+/// else computed and stored.
 pub fn embed_utterances(
     skills: &[Skill],
     encoder: &Encoder,

@@ -8,8 +8,9 @@
 //! [`routing_text`], so the framing of a request weighs nothing on either side.
 
 /// Openings that address the robot or ask politely and say nothing of the action,
-/// longest first where one begins another.
-const OPENINGS: [&str; 27] = [
+/// longest first where one begins another. They are stripped one after another, so
+/// "could you please" and "hey robot" need no entries of their own.
+const OPENINGS: [&str; 22] = [
     "it would be great if you could",
     "i would like you to",
     "would you mind",
@@ -17,15 +18,10 @@ const OPENINGS: [&str; 27] = [
     "i need you to",
     "i want you to",
     "go ahead and",
-    "can you please",
-    "could you please",
-    "would you please",
-    "will you please",
     "could you",
     "would you",
     "can you",
     "will you",
-    "hey robot",
     "you can",
     "kindly",
     "please",
