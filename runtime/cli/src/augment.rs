@@ -15,7 +15,7 @@ pub struct Args {
     #[arg(long = "skill", value_name = "ID")]
     only: Vec<String>,
     /// Augmentation seed: the same seed gives byte-identical datasets.
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, default_value_t = drom_session::DATA_SEED)]
     seed: u64,
     /// Waypoints per trajectory.
     #[arg(long, default_value_t = DEFAULT_HORIZON)]
@@ -64,7 +64,7 @@ pub fn run(cli: &Cli, args: &Args) -> anyhow::Result<ExitCode> {
         horizon: args.horizon,
         only: args.only.clone(),
     };
-    let replay = crate::sim::SimReplay {
+    let replay = drom_session::SimReplay {
         robots: &loaded.robots,
     };
     let replay: Option<&dyn drom_dataset::Replay> = (!args.no_replay).then_some(&replay as _);

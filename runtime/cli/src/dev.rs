@@ -7,37 +7,31 @@
 //! in a blocking task and swaps the new generation in. A folder that stops validating keeps
 //! serving its last good version until it is fixed.
 
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeSet;
 use std::io::{IsTerminal, Write};
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::{Arc, Mutex, RwLock};
 use std::time::{Duration, Instant};
 
-use anyhow::{Context, anyhow, bail};
+use anyhow::{Context, anyhow};
 use drom_core::SceneFile;
-use drom_core::plan::{PlanItem, PlanStep};
-use drom_core::robot::load_robots;
-use drom_core::skill::load_skills;
-use drom_dataset::{BuildOptions, Cache, SkillOutcome, build, drom_home};
-use drom_language::{Argument, ConformalOptions, Decision as Route, Encoder, router_for};
-use drom_planner::compile::{Body, Header, to_script};
-use drom_planner::{Decision, Planner};
-use drom_script::{DryRun, Script, ScriptHost};
+use drom_dataset::drom_home;
+use drom_language::{ConformalOptions, Encoder};
+use drom_script::{Script, ScriptHost};
+use drom_session::{
+    DATA_SEED, FineTune, Generation, LazyPlanner, Pipeline, Progress, Route, rebuild, sibling,
+    swap_in, untrained_skills,
+};
 use notify::{RecursiveMode, Watcher};
 use serde_json::{Value, json};
 use tokio::io::AsyncBufReadExt;
 use tokio::sync::mpsc;
 
 use crate::Cli;
-use crate::language::{RouterArgs, args_json, classify_with};
+use crate::language::{RouterArgs, args_json};
 use crate::load::Loaded;
-use crate::tasks::{
-    LanguageGuide, LlmArgs, home_pose, load_scene, now_utc, planner, script_host, script_of, world,
-};
-
-/// The augmentation seed of `drom augment` and `drom train`, so the session shares their cache.
-const DATA_SEED: u64 = 7;
+use crate::tasks::{LlmArgs, load_scene};
 
 #[derive(clap::Args)]
 pub struct DevArgs {
@@ -79,147 +73,9 @@ pub struct DevArgs {
     router: RouterArgs,
 }
 
-/// A fine-tune of the checkpoint running beside the session, as requests see it.
-#[derive(Clone, Debug)]
-struct Training {
-    /// The skills it learns: those the checkpoint does not know as they are now.
-    skills: Vec<String>,
-    started: Instant,
-    budget: Duration,
-    planned_steps: usize,
-    step: usize,
-    loss: f32,
-    finished: bool,
-}
-
-impl Training {
-    /// Seconds left: the budget's rest, or the steps' if they run out sooner.
-    fn eta_s(&self) -> f64 {
-        let elapsed = self.started.elapsed().as_secs_f64();
-        let by_budget = (self.budget.as_secs_f64() - elapsed).max(0.0);
-        if self.step == 0 || self.planned_steps == 0 {
-            return by_budget;
-        }
-        let by_steps =
-            elapsed / self.step as f64 * self.planned_steps.saturating_sub(self.step) as f64;
-        by_budget.min(by_steps)
-    }
-
-    fn json(&self) -> Value {
-        json!({
-            "skills": self.skills,
-            "step": self.step,
-            "planned_steps": self.planned_steps,
-            "loss": if self.loss.is_finite() { json!(self.loss) } else { Value::Null },
-            "elapsed_s": self.started.elapsed().as_secs_f64(),
-            "eta_s": self.eta_s(),
-            "finished": self.finished,
-        })
-    }
-}
-
-/// Feeds a training run's progress into the session's [`Training`].
-struct Progress(Arc<Mutex<Option<Training>>>);
-
-impl Progress {
-    fn update(&self, change: impl FnOnce(&mut Training)) {
-        if let Some(training) = self
-            .0
-            .lock()
-            .unwrap_or_else(|poison| poison.into_inner())
-            .as_mut()
-        {
-            change(training);
-        }
-    }
-}
-
-impl drom_diffusion::TrainObserver for Progress {
-    fn on_start(&mut self, planned_steps: usize, _parameters: usize) {
-        self.update(|t| t.planned_steps = planned_steps);
-    }
-
-    fn on_step(&mut self, step: usize, loss: f32, _learning_rate: f64) {
-        self.update(|t| {
-            t.step = step;
-            t.loss = if t.loss.is_finite() {
-                0.98 * t.loss + 0.02 * loss
-            } else {
-                loss
-            };
-        });
-    }
-}
-
 /// The checkpoint the session fine-tunes and reports on.
 fn model_dir() -> PathBuf {
-    drom_home().join("models").join("diffusion").join("default")
-}
-
-/// Skills the checkpoint in `model` was not trained on as they are now (new or changed
-/// since); `None` without a checkpoint.
-fn untrained_skills(generation: &Generation, model: &Path) -> Option<Vec<String>> {
-    let manifest = drom_diffusion::checkpoint::read_manifest(model).ok()?;
-    Some(
-        generation
-            .loaded
-            .skills
-            .skills
-            .iter()
-            .filter(|s| {
-                !manifest
-                    .skills
-                    .iter()
-                    .any(|m| m.id == s.spec.id.0 && m.folder_hash == s.content_hash)
-            })
-            .map(|s| s.spec.id.0.clone())
-            .collect(),
-    )
-}
-
-/// Puts the checkpoint in `staging` where `model` is; the one it replaces stays beside
-/// it as `<name>.previous`, for comparing before and after.
-fn swap_in(staging: &Path, model: &Path) -> anyhow::Result<()> {
-    let previous = sibling(model, "previous");
-    if previous.exists() {
-        std::fs::remove_dir_all(&previous)
-            .with_context(|| format!("cannot remove {}", previous.display()))?;
-    }
-    std::fs::rename(model, &previous)
-        .with_context(|| format!("cannot move {} aside", model.display()))?;
-    std::fs::rename(staging, model)
-        .with_context(|| format!("cannot move {} into place", staging.display()))
-}
-
-fn sibling(dir: &Path, suffix: &str) -> PathBuf {
-    let name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    dir.with_file_name(format!("{name}.{suffix}"))
-}
-
-/// Everything a request is answered with, rebuilt as a whole on every change.
-struct Generation {
-    version: u64,
-    loaded: Loaded,
-    guide: LanguageGuide,
-    /// Skills served at their last good version, with what is wrong with the folder now.
-    kept: BTreeMap<String, String>,
-    /// Every folder that does not load now, as `path:line: field: what`.
-    errors: Vec<String>,
-}
-
-/// What a rebuild changed, and how long each part took.
-struct Rebuilt {
-    generation: Generation,
-    added: Vec<String>,
-    removed: Vec<String>,
-    changed: Vec<String>,
-    augmented: Vec<String>,
-    parse: Duration,
-    augment: Duration,
-    calibrate: Duration,
+    drom_session::Home::from_env().default_model_dir()
 }
 
 struct Session {
@@ -227,19 +83,17 @@ struct Session {
     robots_dir: PathBuf,
     scripts_dir: PathBuf,
     scene: SceneFile,
-    objects: Vec<String>,
     encoder: Arc<Encoder>,
     options: ConformalOptions,
-    llm: LlmArgs,
     json: bool,
     current: RwLock<Arc<Generation>>,
     /// The LLM loads on the first request that needs it, then stays.
-    planner: Mutex<Option<Planner>>,
+    planner: LazyPlanner,
     last_reload: Mutex<Option<Value>>,
     /// Serialises rebuilds: a `:reload` and a file event never rebuild at once.
     rebuilding: Mutex<()>,
     /// The fine-tune running or last run, shared with its thread.
-    training: Arc<Mutex<Option<Training>>>,
+    training: Arc<Mutex<Option<FineTune>>>,
     train_budget: Duration,
     train_learning_rate: Option<f64>,
     auto_train: bool,
@@ -287,15 +141,21 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
         &burn::prelude::Device::flex(),
     )?);
     let scene = load_scene(&args.scene)?;
-    let objects = scene.scene.objects.iter().map(|o| o.id.0.clone()).collect();
     let options = args.router.options();
     let started = Instant::now();
-    let first = rebuild(None, &cli.skills, &cli.robots, &encoder, &options, &home)?;
+    let first = rebuild(
+        None,
+        &cli.skills,
+        &cli.robots,
+        &encoder,
+        &options,
+        &drom_session::Home::from_env(),
+    )?;
     let robot = match &args.robot {
         Some(id) => {
             let spec = first
                 .generation
-                .loaded
+                .registry
                 .robots
                 .get(id)
                 .with_context(|| format!("no robot `{id}` in {}", cli.robots.display()))?;
@@ -305,7 +165,7 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
                 .map(|r| Box::new(r) as Box<dyn drom_host::executor::Observer>);
             Some(Mutex::new(Attached {
                 id: id.clone(),
-                robot: Some(crate::sim::open_robot(spec)?),
+                robot: Some(drom_session::open_robot(spec)?),
                 source: None,
                 recorder,
             }))
@@ -317,13 +177,11 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
         robots_dir: cli.robots.clone(),
         scripts_dir: args.scripts.clone(),
         scene,
-        objects,
         encoder,
         options,
-        llm: args.llm.clone(),
         json: cli.json,
         current: RwLock::new(Arc::new(first.generation)),
-        planner: Mutex::new(None),
+        planner: LazyPlanner::new(args.llm.options()),
         last_reload: Mutex::new(None),
         rebuilding: Mutex::new(()),
         training: Arc::new(Mutex::new(None)),
@@ -338,7 +196,7 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
         let ready = json!({
             "event": "ready",
             "version": generation.version,
-            "skills": generation.loaded.skills.skills.len(),
+            "skills": generation.registry.skills.skills.len(),
             "errors": generation.errors,
             "elapsed_ms": ms(started.elapsed()),
             "watching": if args.no_watch { Vec::new() } else { watched(&session) },
@@ -346,7 +204,7 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
         session.emit(&ready, || {
             format!(
                 "drom dev: {} skills loaded in {:.0} ms{}; type a request, or :help",
-                generation.loaded.skills.skills.len(),
+                generation.registry.skills.skills.len(),
                 ms(started.elapsed()),
                 if generation.errors.is_empty() {
                     String::new()
@@ -556,7 +414,7 @@ impl Session {
     /// skill's (a replay of what the model knew), from the current weights.
     fn start_training(&self, generation: Arc<Generation>, trigger: &str) -> anyhow::Result<Value> {
         let model = model_dir();
-        let untrained = untrained_skills(&generation, &model).ok_or_else(|| {
+        let untrained = untrained_skills(&generation.registry, &model).ok_or_else(|| {
             anyhow!(
                 "no checkpoint in {} to learn from: train one with `drom train` first",
                 model.display()
@@ -573,15 +431,7 @@ impl Session {
                 running.eta_s()
             ));
         }
-        *slot = Some(Training {
-            skills: untrained.clone(),
-            started: Instant::now(),
-            budget: self.train_budget,
-            planned_steps: 0,
-            step: 0,
-            loss: f32::NAN,
-            finished: false,
-        });
+        *slot = Some(FineTune::new(untrained.clone(), self.train_budget));
         drop(slot);
         let state = self.training.clone();
         let (json, budget, replay, learning_rate) = (
@@ -596,7 +446,7 @@ impl Session {
             .spawn(move || {
                 let staging = sibling(&model, "next");
                 let _ = std::fs::remove_dir_all(&staging);
-                let job = crate::diffusion::TrainJob {
+                let job = drom_session::TrainJob {
                     dir: staging.clone(),
                     device: burn::prelude::Device::flex(),
                     config: None,
@@ -609,15 +459,28 @@ impl Session {
                     init_from: Some(model.clone()),
                     learning_rate,
                     ema_decay: None,
-                    known: crate::diffusion::Known::Served,
+                    known: drom_session::Known::Served,
                 };
-                let result = crate::diffusion::run_training(
-                    &generation.loaded,
+                let note = |text: &str| eprintln!("{text}");
+                let events = drom_session::TrainEvents {
+                    augmented: &|_| {},
+                    note: &note,
+                };
+                let result = drom_session::run_training(
+                    &drom_session::Home::from_env(),
+                    &generation.registry,
                     &job,
                     &mut Progress(state.clone()),
-                    &|_| {},
+                    &events,
                 )
-                .and_then(|trained| swap_in(&staging, &model).map(|()| trained));
+                .map_err(anyhow::Error::from)
+                .and_then(|trained| {
+                    let png = staging.join("loss.png");
+                    crate::diffusion::draw_losses(&png, &trained.history)
+                        .map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
+                    swap_in(&staging, &model)?;
+                    Ok(trained)
+                });
                 if let Some(training) = state
                     .lock()
                     .unwrap_or_else(|poison| poison.into_inner())
@@ -655,7 +518,7 @@ impl Session {
     /// What a request calling `skills` should know about the model: those of them the
     /// checkpoint does not know, being learned (with the time left) or not.
     fn model_note(&self, generation: &Generation, skills: &[String]) -> Option<Value> {
-        let untrained = untrained_skills(generation, &model_dir())?;
+        let untrained = untrained_skills(&generation.registry, &model_dir())?;
         let missing: Vec<&String> = skills.iter().filter(|s| untrained.contains(s)).collect();
         if missing.is_empty() {
             return None;
@@ -720,7 +583,7 @@ impl Session {
             &self.robots_dir,
             &self.encoder,
             &self.options,
-            &drom_home(),
+            &drom_session::Home::from_env(),
         );
         let event = match result {
             Ok(rebuilt) => {
@@ -733,7 +596,7 @@ impl Session {
                 let swap = swap_started.elapsed();
                 let learn_new = self.auto_train
                     && (!rebuilt.added.is_empty() || !rebuilt.changed.is_empty())
-                    && untrained_skills(&generation, &model_dir()).is_some_and(|u| {
+                    && untrained_skills(&generation.registry, &model_dir()).is_some_and(|u| {
                         u.iter()
                             .any(|s| rebuilt.added.contains(s) || rebuilt.changed.contains(s))
                     });
@@ -809,7 +672,7 @@ impl Session {
         name: &str,
         source: &str,
     ) -> (Value, Option<(ScriptHost, Script)>) {
-        let host = script_host(&generation.loaded);
+        let host = generation.registry.script_host(None);
         let script = match host.check(name, source, &self.scene.scene) {
             Ok(script) => script,
             Err(failed) => {
@@ -822,28 +685,25 @@ impl Session {
                 return (report, None);
             }
         };
-        let dry_run = DryRun::new(self.scene.scene.clone(), home_pose(&generation.loaded));
-        let (_, result) = host.run(&script, dry_run);
-        match result {
-            Ok(report) => (
-                json!({
-                    "version": generation.version,
-                    "ok": true,
-                    "calls": report.calls.iter().map(|(c, o)| json!({"step": c.step, "line": c.line, "call": c.display(), "success": o.success, "detail": o.detail})).collect::<Vec<_>>(),
-                    "output": report.output,
-                }),
-                Some((host, script)),
-            ),
-            Err(error) => (
-                json!({
-                    "version": generation.version,
-                    "ok": false,
-                    "error": error.to_string(),
-                    "lines": [error.line],
-                }),
-                None,
-            ),
+        let outcome = drom_session::dry_run(
+            &host,
+            &script,
+            &self.scene.scene,
+            generation.registry.home_pose(None),
+            None,
+        );
+        let mut report = json!({
+            "version": generation.version,
+            "ok": outcome.ok,
+            "calls": outcome.calls,
+            "output": outcome.output,
+        });
+        if let Some(error) = &outcome.error {
+            report["error"] = json!(error);
+            report["lines"] = json!([outcome.line]);
         }
+        let checked = outcome.ok.then_some((host, script));
+        (report, checked)
     }
 
     /// A request or a `:command`, on the generation current when it arrives.
@@ -865,9 +725,9 @@ impl Session {
         match name {
             "help" => Ok(json!({"command": "help", "text": HELP})),
             "skills" => {
-                let world = world(&generation.loaded, &self.scene);
+                let world = generation.registry.world(&self.scene);
                 let skills: Vec<Value> = generation
-                    .loaded
+                    .registry
                     .skills
                     .skills
                     .iter()
@@ -877,7 +737,7 @@ impl Session {
                             "id": id,
                             "robot": s.spec.robot,
                             "description": s.spec.description,
-                            "routable": generation.guide.router.skills.iter().any(|r| &r.id == id),
+                            "routable": generation.language.router.skills.iter().any(|r| &r.id == id),
                             "plannable": world.skill(id).is_some(),
                             "kept": generation.kept.get(id),
                         })
@@ -886,24 +746,20 @@ impl Session {
                 Ok(json!({"command": "skills", "version": generation.version, "skills": skills}))
             }
             "status" => {
-                let planner = self
-                    .planner
-                    .lock()
-                    .map(|p| p.as_ref().map(Planner::describe))
-                    .unwrap_or(None);
+                let planner = self.planner.describe();
                 let model = model_dir();
-                let stale_model = untrained_skills(generation, &model);
+                let stale_model = untrained_skills(&generation.registry, &model);
                 let training = self
                     .training
                     .lock()
-                    .map(|t| t.as_ref().map(Training::json))
+                    .map(|t| t.as_ref().map(|t| json!(t.report())))
                     .unwrap_or(None);
                 let last_reload = self.last_reload.lock().map(|r| r.clone()).unwrap_or(None);
                 Ok(json!({
                     "command": "status",
                     "version": generation.version,
-                    "skills": generation.loaded.skills.skills.len(),
-                    "robots": generation.loaded.robots.robots.iter().map(|r| r.id.clone()).collect::<Vec<_>>(),
+                    "skills": generation.registry.skills.skills.len(),
+                    "robots": generation.registry.robots.robots.iter().map(|r| r.id.clone()).collect::<Vec<_>>(),
                     "errors": generation.errors,
                     "kept": generation.kept,
                     "planner": planner,
@@ -933,91 +789,42 @@ impl Session {
 
     fn request(&self, generation: &Generation, text: &str) -> anyhow::Result<Value> {
         let started = Instant::now();
-        let classified = classify_with(
-            &generation.loaded.skills,
-            &self.encoder,
-            &generation.guide.router,
-            &self.objects,
-            text,
-        )?;
+        let pipeline = Pipeline {
+            registry: &generation.registry,
+            language: &generation.language,
+            planner: &self.planner,
+        };
+        let world = generation.registry.world(&self.scene);
+        let scripted = pipeline.script_for(text, &world)?;
         let mut answer = json!({
             "request": text,
             "version": generation.version,
-            "set": classified.routing.set,
-            "args": args_json(&classified.args),
+            "set": scripted.set,
+            "args": args_json(&scripted.args),
+            "plan": scripted.plan,
         });
-        let world = world(&generation.loaded, &self.scene);
-        let mut script = None;
-        if let Route::Skill { skill } = &classified.routing.decision {
-            answer["route"] = json!("skill");
-            answer["skill"] = json!(skill);
-            let mut call_args = Vec::new();
-            for (name, argument) in &classified.args {
-                match argument {
-                    Argument::Found(id) => call_args.push(id.clone()),
-                    Argument::Missing => {
-                        answer["ok"] = json!(false);
-                        answer["error"] = json!(format!(
-                            "`{skill}` needs its {name}, and the request names none of: {}",
-                            self.objects.join(", ")
-                        ));
-                        return Ok(answer);
-                    }
-                    Argument::Ambiguous(ids) => {
-                        answer["ok"] = json!(false);
-                        answer["error"] = json!(format!(
-                            "`{skill}`'s {name} is ambiguous: the request names {}",
-                            ids.join(" and ")
-                        ));
-                        return Ok(answer);
-                    }
-                }
+        match &scripted.route {
+            Route::Skill { step } => {
+                answer["route"] = json!("skill");
+                answer["skill"] = json!(step.action);
             }
-            let step = PlanStep {
-                action: skill.clone(),
-                object: call_args.first().cloned(),
-            };
-            match drom_planner::semantics::check(&world, std::slice::from_ref(&step)) {
-                Ok(_) => {
-                    let header = Header {
-                        request: text.to_string(),
-                        planner: "router (all-MiniLM-L6-v2 + clustered conformal prediction)"
-                            .to_string(),
-                        thinking: None,
-                        planned_at: now_utc(),
-                    };
-                    script = Some(to_script(&header, &Body::Items(&[PlanItem::Step(step)])));
-                }
-                Err(unmet) => answer["unmet"] = json!(unmet.to_string()),
+            Route::Planner { why } => {
+                answer["route"] = json!("planner");
+                answer["why"] = json!(why);
+                answer["deferred"] = json!(crate::tasks::route_text(&scripted));
             }
         }
-        if script.is_none() {
-            answer["route"] = json!("planner");
-            let mut planner = self
-                .planner
-                .lock()
-                .unwrap_or_else(|poison| poison.into_inner());
-            if planner.is_none() {
-                *planner = Some(self::planner(&self.llm)?);
-            }
-            let planner = planner
-                .as_ref()
-                .ok_or_else(|| anyhow!("the planner did not load"))?;
-            let planned = planner.plan(text, &world, Some(&generation.guide))?;
-            answer["planner"] = json!(planned.backend);
-            match script_of(&planned, text) {
-                Some(compiled) => script = Some(compiled),
-                None => {
-                    if let Decision::Refusal { reason, .. } = &planned.decision {
-                        answer["refused"] = json!(reason);
-                    }
-                    answer["ok"] = json!(false);
-                    answer["elapsed_ms"] = json!(ms(started.elapsed()));
-                    return Ok(answer);
-                }
-            }
+        if let Some(planner) = &scripted.planner {
+            answer["planner"] = json!(planner);
         }
-        let script = script.unwrap_or_default();
+        let Some(script) = scripted.script else {
+            if let Some(refusal) = &scripted.refusal {
+                answer["refused"] = json!(refusal.reason);
+            }
+            answer["ok"] = json!(false);
+            answer["elapsed_ms"] = json!(ms(started.elapsed()));
+            return Ok(answer);
+        };
         let (outcome, checked) = self.check_and_dry_run(generation, "request", &script);
         answer["script"] = json!(script);
         for key in ["ok", "calls", "error", "output"] {
@@ -1076,11 +883,11 @@ impl Session {
                 // broke serves its last good version here too).
                 let loaded = Loaded {
                     robots: drom_core::robot::RobotSet {
-                        robots: generation.loaded.robots.robots.clone(),
+                        robots: generation.registry.robots.robots.clone(),
                         errors: Vec::new(),
                     },
                     skills: drom_core::skill::SkillSet {
-                        skills: generation.loaded.skills.skills.clone(),
+                        skills: generation.registry.skills.skills.clone(),
                         errors: Vec::new(),
                     },
                 };
@@ -1092,179 +899,46 @@ impl Session {
                     false,
                 )
                 .context("running on a robot needs a trained diffusion model (`drom train`)")?;
-                crate::sim::diffusion_source(ready, 10)
+                ready.candidate_source(10)
             }
         };
-        let mut robot = attached
+        let robot = attached
             .robot
             .take()
             .ok_or_else(|| anyhow!("the robot was lost by an earlier request"))?;
-        if drom_plugin_sdk::Driver::describe(&robot.driver).is_ok_and(|d| d.simulated)
-            && let Err(error) = crate::sim::reset_to_scene(&mut robot, &self.scene)
-        {
-            attached.robot = Some(robot);
-            attached.source = Some((source, stamp, generation.version));
-            return Err(error);
-        }
-        let mut executor = match drom_host::executor::RobotExecutor::new(
+        let run = match drom_session::run_on_robot(
+            host,
+            checked,
+            generation.registry.skills.skills.clone(),
             robot,
-            generation.loaded.skills.skills.clone(),
             source,
+            drom_session::RobotRunOptions {
+                scene: Some(self.scene.clone()),
+                frames: None,
+                observer: attached.recorder.take(),
+            },
         ) {
-            Ok(executor) => executor,
-            Err(error) => bail!("the robot did not start: {error}"),
+            Ok(run) => run,
+            Err(failed) => {
+                let failed = *failed;
+                attached.recorder = failed.observer;
+                if let Some((robot, source)) = failed.kept {
+                    attached.robot = Some(robot);
+                    attached.source = Some((source, stamp, generation.version));
+                }
+                return Err(failed.error.into());
+            }
         };
-        if let Some(recorder) = attached.recorder.take() {
-            executor = executor.with_observer(recorder);
-        }
-        let (mut executor, result) = host.run(checked, executor);
-        attached.recorder = executor.take_observer();
-        let calls: Vec<Value> = executor
-            .log
-            .iter()
-            .map(|e| json!({"step": e.call.step, "line": e.call.line, "call": e.call.display(), "success": e.outcome.success, "detail": e.outcome.detail}))
-            .collect();
-        let (robot, source) = executor.into_parts();
-        attached.robot = Some(robot);
-        attached.source = Some((source, stamp, generation.version));
+        attached.recorder = run.observer;
+        attached.robot = Some(run.robot);
+        attached.source = Some((run.source, stamp, generation.version));
         Ok(json!({
             "robot": attached.id,
-            "ok": result.is_ok(),
-            "calls": calls,
-            "error": result.err().map(|e| e.to_string()),
+            "ok": run.outcome.ok,
+            "calls": run.outcome.calls,
+            "error": run.outcome.error,
         }))
     }
-}
-
-/// Loads everything from disk; with a `previous` generation, a folder that no longer loads
-/// keeps its last good skill, and only new or changed skills are augmented.
-fn rebuild(
-    previous: Option<&Generation>,
-    skills_dir: &Path,
-    robots_dir: &Path,
-    encoder: &Arc<Encoder>,
-    options: &ConformalOptions,
-    home: &Path,
-) -> anyhow::Result<Rebuilt> {
-    let parse_started = Instant::now();
-    let mut robots = load_robots(robots_dir);
-    let mut errors: Vec<String> = robots.errors.iter().map(ToString::to_string).collect();
-    if let Some(previous) = previous {
-        // A robot.yaml that broke keeps its last good description, like a skill.
-        for old in &previous.loaded.robots.robots {
-            if robots.get(&old.id).is_none()
-                && robots_dir.join(&old.id).join("robot.yaml").is_file()
-            {
-                robots.robots.push(old.clone());
-            }
-        }
-    }
-    let mut skills = load_skills(skills_dir, &robots);
-    let mut kept = BTreeMap::new();
-    for failed in &skills.errors {
-        errors.push(failed.error.to_string());
-    }
-    if let Some(previous) = previous {
-        let broken: Vec<(PathBuf, String)> = skills
-            .errors
-            .iter()
-            .map(|f| (f.folder.clone(), f.error.to_string()))
-            .collect();
-        for (folder, error) in broken {
-            if let Some(old) = previous
-                .loaded
-                .skills
-                .skills
-                .iter()
-                .find(|s| s.folder == folder)
-                && skills.get(&old.spec.id.0).is_none()
-            {
-                kept.insert(old.spec.id.0.clone(), error);
-                skills.skills.push(old.clone());
-            }
-        }
-        skills.skills.sort_by(|a, b| a.spec.id.cmp(&b.spec.id));
-    }
-    let parse = parse_started.elapsed();
-
-    let old: BTreeMap<&str, &str> = previous
-        .map(|p| {
-            p.loaded
-                .skills
-                .skills
-                .iter()
-                .map(|s| (s.spec.id.0.as_str(), s.content_hash.as_str()))
-                .collect()
-        })
-        .unwrap_or_default();
-    let new: BTreeMap<&str, &str> = skills
-        .skills
-        .iter()
-        .map(|s| (s.spec.id.0.as_str(), s.content_hash.as_str()))
-        .collect();
-    let added: Vec<String> = if previous.is_some() {
-        new.keys()
-            .filter(|id| !old.contains_key(*id))
-            .map(|id| id.to_string())
-            .collect()
-    } else {
-        Vec::new()
-    };
-    let removed: Vec<String> = old
-        .keys()
-        .filter(|id| !new.contains_key(*id))
-        .map(|id| id.to_string())
-        .collect();
-    let changed: Vec<String> = new
-        .iter()
-        .filter(|(id, hash)| old.get(*id).is_some_and(|h| h != *hash))
-        .map(|(id, _)| id.to_string())
-        .collect();
-
-    let augment_started = Instant::now();
-    let mut augmented = Vec::new();
-    if previous.is_none() || !added.is_empty() || !changed.is_empty() || !removed.is_empty() {
-        let report = build(
-            &skills,
-            &robots,
-            &Cache::new(home),
-            &BuildOptions {
-                seed: DATA_SEED,
-                horizon: drom_core::DEFAULT_HORIZON,
-                only: Vec::new(),
-            },
-            &|_| {},
-        );
-        for skill in report.skills {
-            match skill.outcome {
-                SkillOutcome::Generated => augmented.push(skill.skill),
-                SkillOutcome::Failed(error) => errors.push(format!("{}: {error}", skill.skill)),
-                SkillOutcome::Cached | SkillOutcome::Missing => {}
-            }
-        }
-    }
-    let augment = augment_started.elapsed();
-
-    let calibrate_started = Instant::now();
-    let router = router_for(&skills.skills, encoder, home, options)
-        .context("cannot calibrate the router")?;
-    let calibrate = calibrate_started.elapsed();
-    Ok(Rebuilt {
-        generation: Generation {
-            version: previous.map_or(1, |p| p.version + 1),
-            loaded: Loaded { robots, skills },
-            guide: LanguageGuide::new(encoder.clone(), router),
-            kept,
-            errors,
-        },
-        added,
-        removed,
-        changed,
-        augmented,
-        parse,
-        augment,
-        calibrate,
-    })
 }
 
 fn ms(d: Duration) -> f64 {

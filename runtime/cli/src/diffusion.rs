@@ -10,16 +10,11 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, anyhow, bail};
 use burn::prelude::Device;
 use drom_core::skill::Skill;
-use drom_core::{DEFAULT_HORIZON, ObjectPose, Pose, Waypoint};
-use drom_dataset::{BuildOptions, Cache, Manifest, build_with, drom_home, read_dataset};
-use drom_diffusion::checkpoint::{self, CHECKPOINT_FORMAT, CheckpointManifest, ServedNetworks};
-use drom_diffusion::eval::{CaseResult, SkillReport, evaluate_case, summarize};
-use drom_diffusion::normalize::Normalizer;
-use drom_diffusion::{
-    Config, DiffusionModel, EpochRecord, Keep, RankLimits, SkillConditioning, SkillMeta,
-    TrainObserver, TrainOptions, TrainingSet, rank, train,
-};
-use drom_language::{Encoder, default_model_dir, embed_utterances};
+use drom_core::{ObjectPose, Pose, Waypoint};
+use drom_dataset::drom_home;
+use drom_diffusion::{DiffusionModel, EpochRecord, RankLimits, TrainObserver, rank};
+use drom_language::{Encoder, default_model_dir};
+use drom_session::{Known, TrainJob, Trained};
 use indicatif::{ProgressBar, ProgressStyle};
 use plotters::prelude::*;
 use serde_json::json;
@@ -79,7 +74,7 @@ pub struct TrainArgs {
     #[arg(long)]
     seed: Option<u64>,
     /// Augmentation seed of the datasets (as `drom augment --seed`).
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, default_value_t = drom_session::DATA_SEED)]
     data_seed: u64,
     /// Build missing datasets without the simulator replay (as `drom augment --no-replay`).
     #[arg(long)]
@@ -107,97 +102,6 @@ pub struct TrainArgs {
     /// a few millimetres.
     #[arg(long, requires = "init_from", conflicts_with = "relearn_all")]
     one_network: bool,
-}
-
-/// How a fine-tune treats the skills its starting checkpoint knows as they are now.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Known {
-    /// The starting checkpoint's networks keep serving them, unchanged; the new network
-    /// learns the new or changed skills with the whole budget.
-    Served,
-    /// One network: their targets are the starting network's own predictions.
-    Distilled,
-    /// Every skill learns from its data again.
-    Relearned,
-}
-
-/// Where `fitted` (the current datasets' bounds) reaches past `given` (a checkpoint's) by
-/// more than 5% of the checkpoint's span, as `what low..high (checkpoint low..high)`.
-fn normalisation_overflow(given: &Normalizer, fitted: &Normalizer) -> Vec<String> {
-    let mut beyond = Vec::new();
-    let mut check = |what: String, (low, high): (f32, f32), (data_low, data_high): (f32, f32)| {
-        let margin = 0.05 * (high - low).max(1e-6);
-        if data_low < low - margin || data_high > high + margin {
-            beyond.push(format!(
-                "{what} {data_low:.3}..{data_high:.3} (checkpoint {low:.3}..{high:.3})"
-            ));
-        }
-    };
-    for (d, axis) in ["x", "y", "z"].iter().enumerate() {
-        check(
-            format!("object {axis}"),
-            (given.object_low[d], given.object_high[d]),
-            (fitted.object_low[d], fitted.object_high[d]),
-        );
-    }
-    for d in 0..given.dim().min(fitted.dim()) {
-        check(
-            format!("waypoint component {d}"),
-            (given.waypoint_low[d], given.waypoint_high[d]),
-            (fitted.waypoint_low[d], fitted.waypoint_high[d]),
-        );
-    }
-    beyond
-}
-
-/// Per skill of `set`: whether the checkpoint trained on `known` has it with the same
-/// folder hash. `None` when it knows all of them (a plain fine-tune) or none.
-fn known_skills(set: &TrainingSet, known: &[SkillMeta]) -> Option<Vec<bool>> {
-    let kept: Vec<bool> = set
-        .skills
-        .iter()
-        .map(|s| {
-            known
-                .iter()
-                .any(|k| k.id == s.id && k.folder_hash == s.folder_hash)
-        })
-        .collect();
-    let fresh = kept.iter().filter(|k| !**k).count();
-    (fresh > 0 && fresh < kept.len()).then_some(kept)
-}
-
-fn skill_ids(set: &TrainingSet, which: &[bool], wanted: bool) -> Vec<String> {
-    set.skills
-        .iter()
-        .zip(which)
-        .filter(|(_, w)| **w == wanted)
-        .map(|(s, _)| s.id.clone())
-        .collect()
-}
-
-/// Distils the skills `kept` into the fine-tune from `from` (see [`Keep`]).
-fn distil_known_skills(set: &TrainingSet, kept: Vec<bool>, from: &Path) -> Keep {
-    let fresh = skill_ids(set, &kept, false);
-    let keep = Keep {
-        kept,
-        fresh_share: FRESH_SHARE,
-    };
-    let neighbours: Vec<&str> = set
-        .skills
-        .iter()
-        .zip(keep.taught(set).iter().zip(&keep.kept))
-        .filter(|(_, (taught, kept))| **taught && **kept)
-        .map(|(s, _)| s.id.as_str())
-        .collect();
-    eprintln!(
-        "distilling the {} skill(s) {} already knows into one network; learning from their \
-         data: {}, beside the nearest phrased {} (--relearn-all retrains every skill)",
-        keep.kept.len() - fresh.len(),
-        from.display(),
-        fresh.join(", "),
-        neighbours.join(", ")
-    );
-    keep
 }
 
 /// A decay of the weight average: in [0, 1), 0 meaning no average.
@@ -239,31 +143,6 @@ pub fn parse_duration(text: &str) -> Result<Duration, String> {
         return Err(format!("`{text}` must be positive"));
     }
     Ok(Duration::from_secs_f64(value * scale))
-}
-
-/// Loads the MiniLM encoder and embeds each skill's description and utterances.
-fn skill_conditioning(skills: &[Skill]) -> anyhow::Result<Vec<SkillConditioning>> {
-    let home = drom_home();
-    let encoder = Encoder::load(&default_model_dir(&home), &Device::flex())?;
-    let utterances = embed_utterances(skills, &encoder, &home)?;
-    let descriptions: Vec<&str> = skills.iter().map(|s| s.spec.description.as_str()).collect();
-    let description_embeddings = encoder.encode_all(&descriptions, 32)?;
-    let conditioning = utterances
-        .into_iter()
-        .zip(description_embeddings)
-        .map(|((id, utterances), description)| SkillConditioning {
-            id,
-            description,
-            utterances,
-        })
-        .collect();
-    Ok(conditioning)
-}
-
-fn read_manifest(path: &Path) -> anyhow::Result<Manifest> {
-    let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-    serde_json::from_slice(&bytes)
-        .with_context(|| format!("{} is not a dataset manifest", path.display()))
 }
 
 struct Bar {
@@ -327,30 +206,6 @@ impl TrainObserver for Bar {
         ));
     }
 }
-
-/// One training run: what `drom train`'s flags say, or what a dev session's `:train` asks.
-pub struct TrainJob {
-    pub dir: PathBuf,
-    pub device: Device,
-    pub config: Option<PathBuf>,
-    pub epochs: Option<usize>,
-    pub time_budget: Option<Duration>,
-    pub resume: bool,
-    pub seed: Option<u64>,
-    pub data_seed: u64,
-    pub replay: bool,
-    pub init_from: Option<PathBuf>,
-    pub learning_rate: Option<f64>,
-    /// Overrides `train.ema_decay`; 0 turns the average off.
-    pub ema_decay: Option<f64>,
-    /// With `init_from`: what becomes of the skills unchanged since that checkpoint.
-    pub known: Known,
-}
-
-/// The least share of a fine-tune's items drawn from the skills it teaches (and their
-/// nearest kept skills) while it keeps the others: one new skill is about 6% of eighteen
-/// skills' data, too little to learn in a ten-minute budget.
-const FRESH_SHARE: f64 = 0.4;
 
 pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     let loaded = load(cli)?;
@@ -418,13 +273,27 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
             augment_bar.println(text);
         }
     };
-    let trained = run_training(&loaded, &job, &mut observer, &augmented);
+    let note = |text: &str| eprintln!("{text}");
+    let events = drom_session::TrainEvents {
+        augmented: &augmented,
+        note: &note,
+    };
+    let trained = drom_session::run_training(
+        &drom_session::Home::from_env(),
+        &loaded,
+        &job,
+        &mut observer,
+        &events,
+    );
     observer.bar.finish_and_clear();
     let Trained {
         manifest: ckpt,
         best_loss,
+        history,
     } = trained?;
     let dir = &job.dir;
+    let png = dir.join("loss.png");
+    draw_losses(&png, &history).map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
     if cli.json {
         println!(
             "{}",
@@ -454,225 +323,11 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
-/// A finished run's checkpoint manifest and its best loss.
-pub struct Trained {
-    pub manifest: CheckpointManifest,
-    pub best_loss: f64,
-}
-
-/// Builds what datasets are missing, trains as `job` says and writes the checkpoint.
-pub fn run_training(
-    loaded: &crate::load::Loaded,
-    job: &TrainJob,
-    observer: &mut dyn TrainObserver,
-    augmented: &(dyn Fn(&drom_dataset::SkillReport) + Sync),
-) -> anyhow::Result<Trained> {
-    let dir = job.dir.clone();
-    let device = job.device.clone();
-    // A bad config is named before minutes of augmentation, not after.
-    let requested_config = job
-        .config
-        .as_ref()
-        .map(|path| -> anyhow::Result<Config> {
-            let text = std::fs::read_to_string(path)
-                .with_context(|| format!("cannot read {}", path.display()))?;
-            Config::from_yaml(&text).with_context(|| format!("in {}", path.display()))
-        })
-        .transpose()?;
-    let cache = Cache::new(drom_home());
-    let replay = crate::sim::SimReplay {
-        robots: &loaded.robots,
-    };
-    let report = build_with(
-        &loaded.skills,
-        &loaded.robots,
-        &cache,
-        &BuildOptions {
-            seed: job.data_seed,
-            horizon: DEFAULT_HORIZON,
-            only: Vec::new(),
-        },
-        job.replay.then_some(&replay as &dyn drom_dataset::Replay),
-        augmented,
-    );
-    if report.n_failed() > 0 {
-        bail!(
-            "{} skill(s) could not be augmented; run `drom augment` for details",
-            report.n_failed()
-        );
-    }
-    let dataset = read_dataset(&cache.dataset_path())?;
-    let manifest = read_manifest(&cache.manifest_path())?;
-
-    let mut init = None;
-    let mut known = None;
-    // Skills the resumed checkpoint leaves to other networks: they stay so.
-    let mut resumed_served: Vec<String> = Vec::new();
-    // Networks the starting checkpoint serves skills from besides its own.
-    let mut from_serving = 0;
-    let (mut config, resume) = if let Some(from) = &job.init_from {
-        let (model, previous) = checkpoint::load(from, &device)
-            .with_context(|| format!("cannot start from {}", from.display()))?;
-        if previous.config.model.max_objects != dataset.n_objects
-            || previous.config.model.horizon != dataset.horizon
-        {
-            bail!(
-                "{} was trained on {} objects × {} waypoints, the datasets hold {} × {}; train anew",
-                from.display(),
-                previous.config.model.max_objects,
-                previous.config.model.horizon,
-                dataset.n_objects,
-                dataset.horizon
-            );
-        }
-        let fitted = Normalizer::fit(
-            &dataset.trajectories,
-            previous.normalizer.dim(),
-            &dataset.context,
-            &dataset.context_mask,
-        );
-        let beyond = normalisation_overflow(&previous.normalizer, &fitted);
-        if !beyond.is_empty() {
-            eprintln!(
-                "warning: the datasets reach past {}'s normalisation, so the network sees \
-                 inputs beyond those it was trained on: {} (train anew without --init-from \
-                 for a normalisation that covers them)",
-                from.display(),
-                beyond.join("; ")
-            );
-        }
-        known = Some(previous.skills.clone());
-        from_serving = previous.served_by.len();
-        init = Some((model, previous.normalizer));
-        (previous.config, None)
-    } else if job.resume {
-        let (state, previous) = checkpoint::load_resume(&dir, &device)
-            .with_context(|| format!("cannot resume from {}", dir.display()))?;
-        if previous.skill_set_hash != manifest.skill_set_hash {
-            bail!(
-                "{} was trained on other skill data (skill-set hash differs); train anew without --resume",
-                dir.display()
-            );
-        }
-        resumed_served = previous
-            .served_by
-            .iter()
-            .flat_map(|by| by.skills.iter().cloned())
-            .collect();
-        (previous.config, Some(state))
-    } else {
-        let mut config = requested_config.unwrap_or_else(Config::paper);
-        config.model.max_objects = dataset.n_objects;
-        config.model.horizon = dataset.horizon;
-        (config, None)
-    };
-    if let Some(epochs) = job.epochs {
-        config.train.epochs = epochs;
-    }
-    if let Some(seed) = job.seed {
-        config.train.seed = seed;
-    }
-    if let Some(rate) = job.learning_rate {
-        config.train.learning_rate = rate;
-    }
-    if let Some(decay) = job.ema_decay {
-        config.train.ema_decay = (decay > 0.0).then_some(decay);
-    }
-    let conditioning = skill_conditioning(&loaded.skills.skills)?;
-    let (init, normalizer) = init.unzip();
-    let set = TrainingSet::with_normalizer(&dataset, &manifest, conditioning, normalizer)?;
-    let kept = known.as_deref().and_then(|known| known_skills(&set, known));
-    let (mut keep, mut learn_only, mut served) = (None, None, ServedNetworks::default());
-    match (kept, &job.init_from, job.known) {
-        (Some(kept), Some(from), Known::Served) => {
-            let kept_ids = skill_ids(&set, &kept, true);
-            served = checkpoint::networks_serving(from, &kept_ids)
-                .with_context(|| format!("cannot keep the skills {} serves", from.display()))?;
-            eprintln!(
-                "the {} skill(s) {} already knows stay served by its network(s), unchanged; \
-                 learning: {} (--one-network distils them into one network, --relearn-all \
-                 retrains every skill)",
-                kept_ids.len(),
-                from.display(),
-                skill_ids(&set, &kept, false).join(", ")
-            );
-            learn_only = Some(kept.iter().map(|k| !k).collect());
-        }
-        (Some(kept), Some(from), Known::Distilled) => {
-            keep = Some(distil_known_skills(&set, kept, from));
-        }
-        _ if !resumed_served.is_empty() => {
-            served = checkpoint::networks_serving(&dir, &resumed_served)?;
-            learn_only = Some(
-                set.skills
-                    .iter()
-                    .map(|s| !resumed_served.contains(&s.id))
-                    .collect(),
-            );
-        }
-        _ => {
-            if let Some(from) = job.init_from.as_ref().filter(|_| from_serving > 0) {
-                eprintln!(
-                    "training one network for every skill from {}'s own; the {from_serving} \
-                     other network(s) it serves skills from are not kept",
-                    from.display()
-                );
-            }
-        }
-    }
-
-    let options = TrainOptions {
-        device,
-        time_budget: job.time_budget,
-        resume,
-        init,
-        keep,
-        learn_only,
-    };
-    let outcome = train(&set, &config, options, observer)?;
-    let last = outcome
-        .history
-        .last()
-        .ok_or_else(|| anyhow!("training ran no epoch"))?;
-    let best_loss = outcome
-        .history
-        .iter()
-        .map(|r| r.val_loss.unwrap_or(r.train_loss))
-        .fold(f64::INFINITY, f64::min);
-    let ckpt = CheckpointManifest {
-        format: CHECKPOINT_FORMAT,
-        config: config.clone(),
-        normalizer: set.normalizer.clone(),
-        skills: set.skills.clone(),
-        skill_set_hash: set.skill_set_hash.clone(),
-        parameters: outcome.parameters,
-        epochs: last.epoch + 1,
-        steps: last.step,
-        stop: outcome.stop,
-        final_train_loss: last.train_loss,
-        final_val_loss: last.val_loss,
-        best_loss,
-        elapsed_s: last.elapsed_s,
-        served_by: checkpoint::write_served(&dir, &served)?,
-    };
-    checkpoint::save(
-        &dir,
-        &outcome.model,
-        outcome.training.as_ref(),
-        &outcome.optimizer,
-        &outcome.history,
-        &ckpt,
-    )?;
-    let png = dir.join("loss.png");
-    draw_losses(&png, &outcome.history)
-        .map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
-    Ok(Trained {
-        manifest: ckpt,
-        best_loss,
-    })
-}
-
-fn draw_losses(path: &Path, history: &[EpochRecord]) -> Result<(), Box<dyn std::error::Error>> {
+/// The loss curve of a run, train and validation, on a log scale.
+pub(crate) fn draw_losses(
+    path: &Path,
+    history: &[EpochRecord],
+) -> Result<(), Box<dyn std::error::Error>> {
     let _ = plotters::style::register_font(
         "sans-serif",
         plotters::style::FontStyle::Normal,
@@ -754,26 +409,39 @@ pub(crate) fn ready_from(
     encoder: Arc<Encoder>,
     warn: bool,
 ) -> anyhow::Result<Ready> {
-    let model = checkpoint::load_model(dir, &device)?;
-    let registry: Vec<(String, String)> = loaded
-        .skills
-        .skills
-        .iter()
-        .map(|s| (s.spec.id.0.clone(), s.content_hash.clone()))
-        .collect();
-    let diff = checkpoint::check_skill_set(&model.manifest, dir, &registry)?;
-    if !diff.changed.is_empty() && warn {
+    let served = drom_session::ServedModel::load(dir, &device, &loaded)?;
+    if !served.changed.is_empty() && warn {
         eprintln!(
             "warning: changed since {} was trained: {} (retrain with `drom train`)",
             dir.display(),
-            diff.changed.join(", ")
+            served.changed.join(", ")
         );
     }
     Ok(Ready {
         loaded,
-        model,
+        model: served.model,
         encoder,
     })
+}
+
+impl Ready {
+    /// The executor's candidate source: `n` candidates a call.
+    pub(crate) fn candidate_source(self, n: usize) -> drom_host::executor::CandidateSource {
+        drom_session::diffusion_source(
+            &self.loaded,
+            drom_session::Generator::new(self.model, self.encoder),
+            n,
+        )
+    }
+
+    /// The dry run's trajectory source: the best of `n` candidates a call.
+    pub(crate) fn trajectory_source(self, n: usize) -> drom_script::TrajectorySource {
+        drom_session::trajectory_source(
+            &self.loaded,
+            drom_session::Generator::new(self.model, self.encoder),
+            n,
+        )
+    }
 }
 
 #[derive(clap::Args)]
@@ -1029,33 +697,13 @@ pub struct EvalKinematicArgs {
     temperature: Option<f64>,
 }
 
-/// The skill with every object range widened by `factor` along x and y about its centre.
-fn widened(skill: &Skill, factor: f64) -> Skill {
-    let mut skill = skill.clone();
-    let widen = |r: &mut [f64; 2]| {
-        let (c, h) = (0.5 * (r[0] + r[1]), 0.5 * (r[1] - r[0]) * factor);
-        *r = [c - h, c + h];
-    };
-    for demo in &mut skill.demos {
-        for range in &mut demo.ranges {
-            widen(&mut range.x);
-            widen(&mut range.y);
-        }
-    }
-    for range in skill.spec.augmentation.ranges.iter_mut().flatten() {
-        widen(&mut range.x);
-        widen(&mut range.y);
-    }
-    skill
-}
-
 pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<ExitCode> {
     let ready = ready(cli, &args.model)?;
-    let sets: Vec<(&str, f64)> = match args.workspace.as_str() {
-        "in-range" => vec![("in-range", 1.0)],
-        "expanded" => vec![("expanded", 1.2)],
-        "both" => vec![("in-range", 1.0), ("expanded", 1.2)],
-        other => bail!("unknown --workspace `{other}` (in-range, expanded or both)"),
+    let Some(sets) = drom_eval::kinematic::workspaces(&args.workspace) else {
+        bail!(
+            "unknown --workspace `{}` (in-range, expanded or both)",
+            args.workspace
+        );
     };
     let skills: Vec<&Skill> = ready
         .loaded
@@ -1067,8 +715,6 @@ pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<Exi
     if skills.is_empty() {
         bail!("no skill to evaluate");
     }
-    let descriptions: Vec<&str> = skills.iter().map(|s| s.spec.description.as_str()).collect();
-    let embeddings = ready.encoder.encode_all(&descriptions, 32)?;
     let bar = if cli.json {
         ProgressBar::hidden()
     } else {
@@ -1080,54 +726,25 @@ pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<Exi
         )?
         .progress_chars("=> "),
     );
-    let mut reports: Vec<(String, Vec<SkillReport>)> = Vec::new();
-    for (name, factor) in &sets {
-        let mut per_skill = Vec::new();
-        for (skill, embedding) in skills.iter().zip(&embeddings) {
-            bar.set_message(format!("{name} {}", skill.spec.id));
-            let robot = ready
-                .loaded
-                .robots
-                .get(&skill.spec.robot)
-                .ok_or_else(|| anyhow!("robot `{}` is not loaded", skill.spec.robot))?;
-            let mut truth_skill = widened(skill, *factor);
-            truth_skill.spec.augmentation.count = args.cases;
-            let truth = drom_dmp::augment_skill(
-                &truth_skill,
-                &robot.workspace,
-                &drom_dmp::AugmentOptions {
-                    seed: args.seed,
-                    horizon: ready.model.manifest.config.model.horizon,
-                },
-            )
-            .with_context(|| format!("ground truth for `{}`", skill.spec.id))?;
-            let meta = ready.model.skill(&skill.spec.id.0)?;
-            let limits = RankLimits::for_skill(meta, robot.workspace);
-            let mut results: Vec<CaseResult> = Vec::new();
-            for (i, (trajectory, objects)) in
-                truth.trajectories.iter().zip(&truth.contexts).enumerate()
-            {
-                let options = drom_diffusion::SampleOptions {
-                    ddim_steps: args.steps,
-                    temperature: args.temperature.unwrap_or(skill.spec.sampling.temperature),
-                };
-                let candidates = ready.model.sample_with(
-                    &skill.spec.id.0,
-                    embedding,
-                    objects,
-                    trajectory.first(),
-                    args.n,
-                    args.seed.wrapping_add(i as u64),
-                    &options,
-                )?;
-                let ranked = rank(candidates, &limits);
-                results.extend(evaluate_case(&ranked, trajectory.waypoints()));
-                bar.inc(1);
-            }
-            per_skill.push(summarize(&skill.spec.id.0, &results));
-        }
-        reports.push((name.to_string(), per_skill));
-    }
+    let options = drom_eval::kinematic::KinematicOptions {
+        cases: args.cases,
+        n: args.n,
+        seed: args.seed,
+        steps: args.steps,
+        temperature: args.temperature,
+    };
+    let reports = drom_eval::kinematic::kinematic(
+        &ready.model,
+        &ready.encoder,
+        &ready.loaded,
+        &skills,
+        &sets,
+        &options,
+        &mut |label| {
+            bar.set_message(label.to_string());
+            bar.inc(1);
+        },
+    )?;
     bar.finish_and_clear();
     if cli.json {
         let body: serde_json::Map<String, serde_json::Value> = reports
@@ -1174,28 +791,4 @@ pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<Exi
         );
     }
     Ok(ExitCode::SUCCESS)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn normalizer(object_x_high: f32) -> Normalizer {
-        Normalizer {
-            waypoint_low: vec![0.0, -0.5, 0.0],
-            waypoint_high: vec![1.0, 0.5, 0.8],
-            object_low: [0.30, -0.12, 0.0],
-            object_high: [object_x_high, 0.52, 0.16],
-        }
-    }
-
-    #[test]
-    fn data_past_a_checkpoints_normalisation_is_named_and_data_inside_is_not() {
-        let checkpoint = normalizer(0.70);
-        assert!(normalisation_overflow(&checkpoint, &normalizer(0.70)).is_empty());
-        // Within 5% of the span (0.40 m): not worth a warning.
-        assert!(normalisation_overflow(&checkpoint, &normalizer(0.71)).is_empty());
-        let beyond = normalisation_overflow(&checkpoint, &normalizer(0.76));
-        assert_eq!(beyond, ["object x 0.300..0.760 (checkpoint 0.300..0.700)"]);
-    }
 }

@@ -23,7 +23,7 @@ pub struct Args {
     #[arg(long, default_value_t = 30)]
     n: usize,
     /// Augmentation seed (the same as `drom augment` uses gives the cached data).
-    #[arg(long, default_value_t = 7)]
+    #[arg(long, default_value_t = drom_session::DATA_SEED)]
     seed: u64,
 }
 

@@ -854,3 +854,131 @@ fn recording_without_a_robot_is_refused_before_any_work() {
     }
     assert!(!home.path().join("recordings").exists());
 }
+
+/// A loopback server speaking OpenAI's chat-completions protocol that answers every
+/// request with `answer`, until the test ends.
+fn fake_llm_server(answer: &'static str) -> String {
+    use std::io::{BufRead, BufReader, Read, Write};
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let url = format!("http://{}/v1", listener.local_addr().unwrap());
+    std::thread::spawn(move || {
+        for stream in listener.incoming() {
+            let Ok(mut stream) = stream else { return };
+            let mut reader = BufReader::new(stream.try_clone().unwrap());
+            let mut length = 0;
+            loop {
+                let mut header = String::new();
+                if reader.read_line(&mut header).unwrap_or(0) == 0 || header.trim().is_empty() {
+                    break;
+                }
+                if let Some(value) = header.to_ascii_lowercase().strip_prefix("content-length:") {
+                    length = value.trim().parse().unwrap();
+                }
+            }
+            let mut body = vec![0; length];
+            let _ = reader.read_exact(&mut body);
+            let reply = serde_json::json!({
+                "id": "x", "object": "chat.completion", "model": "test",
+                "choices": [{"index": 0, "finish_reason": "stop",
+                             "message": {"role": "assistant", "content": answer}}]
+            })
+            .to_string();
+            let _ = write!(
+                stream,
+                "HTTP/1.1 200 OK\r\nContent-Type: application/json\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{reply}",
+                reply.len()
+            );
+        }
+    });
+    url
+}
+
+/// `drom ask` and `drom eval system` answer through one pipeline: on lines of the
+/// routing dev set (single-skill, multi-step and out of scope), each in the world eval
+/// system judged it in, they give the same route and the same plan. The planner is a
+/// fixed HTTP answer, so the comparison is about the pipeline, not the LLM's sampling.
+#[test]
+fn ask_and_eval_system_route_and_plan_every_line_alike() {
+    let home = tempfile::tempdir().unwrap();
+    let url = fake_llm_server(r#"{"thinking": "press it", "plan": [{"action": "button"}]}"#);
+    let all = std::fs::read_to_string(root().join("tests/data/utterances_dev.jsonl")).unwrap();
+    // Every 10th line keeps the test short; every kind of line is among them.
+    let lines: Vec<&str> = all
+        .lines()
+        .filter(|l| !l.trim().is_empty())
+        .step_by(10)
+        .collect();
+    let data = home.path().join("lines.jsonl");
+    std::fs::write(&data, lines.join("\n")).unwrap();
+    let scene_path = root().join("scenes/lab.yaml");
+    let llm = ["--llm-url", url.as_str()];
+    let mut args = vec![
+        "eval",
+        "system",
+        "--data",
+        data.to_str().unwrap(),
+        "--scene",
+        scene_path.to_str().unwrap(),
+        "--json",
+    ];
+    args.extend(llm);
+    let system = drom(home.path(), &root().join("skills"), &args);
+    assert!(system.status.success(), "{}", text(&system.stderr));
+    let records: Vec<serde_json::Value> = text(&system.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .filter(|v: &serde_json::Value| v.get("text").is_some())
+        .collect();
+    assert_eq!(records.len(), lines.len());
+    let kinds: std::collections::BTreeSet<&str> = records
+        .iter()
+        .map(|r| r["kind"].as_str().unwrap())
+        .collect();
+    assert_eq!(kinds.len(), 3, "{kinds:?}");
+    let routes: std::collections::BTreeSet<&str> = records
+        .iter()
+        .map(|r| r["route"]["route"].as_str().unwrap())
+        .collect();
+    assert_eq!(routes.len(), 2, "both routes are exercised: {routes:?}");
+    let base = std::fs::read_to_string(&scene_path).unwrap();
+    for (index, record) in records.iter().enumerate() {
+        // The scene of the lab with the facts of the world the line was judged in.
+        let facts: Vec<String> = record["facts"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f.as_str().unwrap().to_string())
+            .collect();
+        let scene: String = base
+            .lines()
+            .map(|line| {
+                if line.starts_with("facts:") {
+                    format!("facts: [{}]\n", facts.join(", "))
+                } else {
+                    format!("{line}\n")
+                }
+            })
+            .collect();
+        let scene_file = home.path().join(format!("scene{index}.yaml"));
+        std::fs::write(&scene_file, scene).unwrap();
+        let request = record["text"].as_str().unwrap();
+        let mut args = vec![
+            "ask",
+            request,
+            "--no-run",
+            "--json",
+            "--scene",
+            scene_file.to_str().unwrap(),
+        ];
+        args.extend(llm);
+        let ask = drom(home.path(), &root().join("skills"), &args);
+        let answer: serde_json::Value = serde_json::from_slice(&ask.stdout)
+            .unwrap_or_else(|e| panic!("{request}: {e}: {}", text(&ask.stderr)));
+        assert_eq!(
+            answer["route"], record["route"]["route"],
+            "{request}: {answer}"
+        );
+        assert_eq!(answer["why"], record["route"]["why"], "{request}: {answer}");
+        assert_eq!(answer["plan"], record["plan"], "{request}: {answer}");
+    }
+}

@@ -7,6 +7,9 @@
 //!   utterances (paper §3.2.1): a query's prediction set, its scores against every
 //!   skill's threshold, and the [`Decision`] (one skill, or the planner).
 //! - [`extract_argument`]: the object a single-skill request names, or why none.
+//! - [`classify`]: route, then the [`Guards`] that send a request the router gave one
+//!   skill to the planner (a question, a compound request, a foreign action), then the
+//!   arguments.
 //! - [`embed_requests`]: requests and utterances embedded as the router compares them
 //!   ([`routing_text`]: the courtesy around the command left out).
 //!
@@ -24,6 +27,7 @@ mod args;
 mod conformal;
 mod encoder;
 mod error;
+mod guard;
 mod model;
 mod probe;
 mod skills;
@@ -40,6 +44,7 @@ pub use encoder::{
     EMBEDDING_DIM, Embedding, Encoder, MAX_TOKENS, MODEL_PACKAGE, cosine, default_model_dir,
 };
 pub use error::LanguageError;
+pub use guard::{Classified, Guards, classify};
 pub use model::{MiniLm, MiniLmConfig, Products};
 pub use probe::Probe;
 pub use skills::{

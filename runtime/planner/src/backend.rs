@@ -4,6 +4,7 @@
 use std::path::Path;
 use std::time::{Duration, Instant};
 
+#[cfg(feature = "embedded")]
 use drom_llm::{LoadOptions, LocalLlm, Request};
 use serde_json::{Value, json};
 
@@ -24,8 +25,16 @@ pub struct Completion {
 #[derive(Debug, thiserror::Error)]
 pub enum BackendError {
     /// The embedded model failed.
+    #[cfg(feature = "embedded")]
     #[error(transparent)]
     Local(#[from] drom_llm::LlmError),
+    /// This build has no embedded model (the `embedded` feature is off).
+    #[cfg(not(feature = "embedded"))]
+    #[error(
+        "{}: this build plans over HTTP only (built without the `embedded` feature); pass --llm-url or rebuild with it",
+        .0.display()
+    )]
+    NotBuilt(std::path::PathBuf),
     /// The HTTP server could not be reached or answered with an error.
     #[error("{url}: {reason}")]
     Http {
@@ -59,6 +68,7 @@ pub trait Backend: Send + Sync {
 }
 
 /// The embedded default: a GGUF model in-process, grammar-constrained.
+#[cfg(feature = "embedded")]
 #[derive(Debug)]
 pub struct Embedded {
     llm: LocalLlm,
@@ -66,6 +76,7 @@ pub struct Embedded {
     pub max_tokens: usize,
 }
 
+#[cfg(feature = "embedded")]
 impl Embedded {
     /// Loads the GGUF file.
     pub fn load(path: &Path) -> Result<Embedded, BackendError> {
@@ -76,6 +87,39 @@ impl Embedded {
     }
 }
 
+/// Without the `embedded` feature there is no in-process model: loading one says so.
+#[cfg(not(feature = "embedded"))]
+#[derive(Debug)]
+pub struct Embedded {
+    /// Most tokens per answer.
+    pub max_tokens: usize,
+}
+
+#[cfg(not(feature = "embedded"))]
+impl Embedded {
+    /// Fails: this build has no llama.cpp.
+    pub fn load(path: &Path) -> Result<Embedded, BackendError> {
+        Err(BackendError::NotBuilt(path.to_path_buf()))
+    }
+}
+
+#[cfg(not(feature = "embedded"))]
+impl Backend for Embedded {
+    fn describe(&self) -> String {
+        "embedded llama.cpp (not built)".to_string()
+    }
+
+    fn complete(
+        &self,
+        _messages: &[(String, String)],
+        _constraint: &Constraint,
+        _sampling: Option<(f32, u32)>,
+    ) -> Result<Completion, BackendError> {
+        Err(BackendError::NotBuilt(std::path::PathBuf::new()))
+    }
+}
+
+#[cfg(feature = "embedded")]
 impl Backend for Embedded {
     fn describe(&self) -> String {
         let info = self.llm.info();

@@ -285,3 +285,58 @@ fn achieve(
     }
     None
 }
+/// Longest lead-up [`world_where_runnable`] looks for.
+pub const LEAD_UP_CALLS: usize = 3;
+
+/// `world` with the facts that the shortest lead-up (at most [`LEAD_UP_CALLS`] calls,
+/// found breadth first) to `step` leaves, so that `step` can run; `None` when none is
+/// found.
+pub fn world_where_runnable(world: &World, step: &PlanStep) -> Option<World> {
+    let calls: Vec<PlanStep> = world
+        .available()
+        .into_iter()
+        .flat_map(|skill| {
+            let action = skill.signature.id.clone();
+            match skill.signature.params.first() {
+                None => vec![PlanStep {
+                    action,
+                    object: None,
+                }],
+                Some((_, kind)) => world
+                    .scene
+                    .of_kind(kind)
+                    .map(|object| PlanStep {
+                        action: action.clone(),
+                        object: Some(object.id.0.clone()),
+                    })
+                    .collect(),
+            }
+        })
+        .collect();
+    let mut frontier: Vec<Vec<PlanStep>> = vec![Vec::new()];
+    for length in 0..=LEAD_UP_CALLS {
+        let mut next = Vec::new();
+        for lead_up in frontier {
+            let mut plan = lead_up.clone();
+            plan.push(step.clone());
+            if check(world, &plan).is_ok() {
+                let facts = state_after(world, &lead_up).ok()?;
+                let mut prepared = world.clone();
+                prepared.facts = facts.iter().map(fact_text).collect();
+                return Some(prepared);
+            }
+            if length == LEAD_UP_CALLS {
+                continue;
+            }
+            for call in &calls {
+                let mut longer = lead_up.clone();
+                longer.push(call.clone());
+                if check(world, &longer).is_ok() {
+                    next.push(longer);
+                }
+            }
+        }
+        frontier = next;
+    }
+    None
+}

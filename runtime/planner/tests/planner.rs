@@ -394,3 +394,34 @@ fn the_embedded_model_plans_and_cannot_name_absent_objects() {
         assert!(!objects.contains(&"purple"), "{output}");
     }
 }
+
+#[test]
+fn a_single_skill_request_is_judged_where_its_skill_can_run() {
+    let world = world("lab.yaml");
+    let facts = |action: &str, object: Option<&str>| {
+        let step = PlanStep {
+            action: action.into(),
+            object: object.map(String::from),
+        };
+        let mut facts = drom_planner::semantics::world_where_runnable(&world, &step)
+            .unwrap()
+            .facts;
+        facts.sort();
+        facts
+    };
+    assert_eq!(facts("pick_cube", Some("red")), ["hand_empty"]);
+    assert_eq!(facts("open_drawer", None), ["handle_grasped"]);
+    assert_eq!(facts("place_battery", None), ["holding_battery"]);
+    // The cube taken first is not the one to stack on.
+    let stack = facts("stack_cube", Some("red"));
+    assert!(
+        stack.len() == 1 && stack[0].starts_with("holding(") && stack[0] != "holding(red)",
+        "{stack:?}"
+    );
+    let drawer = facts("place_in_drawer", None);
+    assert!(drawer.contains(&"drawer_open".to_string()), "{drawer:?}");
+    assert!(
+        drawer.iter().any(|f| f.starts_with("holding(")),
+        "{drawer:?}"
+    );
+}
