@@ -197,7 +197,7 @@ pub fn load_robots(dir: &Path) -> RobotSet {
 /// Loads one `robot.yaml`.
 pub fn load_robot(path: &Path) -> Result<RobotSpec, Error> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "cannot read", e))?;
-    let file: RobotFile = crate::skill::parse_yaml(path, &text)?;
+    let file: RobotFile = crate::yaml_lines::parse_yaml(path, &text)?;
     let workspace = check_box(path, &text, &[Step::Key("workspace")], &file.workspace)?;
     let rpy = file.home.rpy_deg.map(f64::to_radians);
     let folder = path.parent().unwrap_or(Path::new("."));

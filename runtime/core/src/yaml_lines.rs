@@ -4,6 +4,8 @@
 
 use std::path::Path;
 
+use serde::de::DeserializeOwned;
+
 use crate::{Error, Location};
 
 /// One step of a path into a YAML document.
@@ -110,6 +112,47 @@ pub(crate) fn check_range(
         ));
     }
     Ok(())
+}
+
+/// Parses YAML into `T`, turning serde's error into one that names file, line and field.
+pub(crate) fn parse_yaml<T: DeserializeOwned>(path: &Path, text: &str) -> Result<T, Error> {
+    serde_yaml::from_str(text).map_err(|e| {
+        let line = e.location().map(|l| l.line());
+        let message = e.to_string();
+        // serde_yaml prefixes the key path ("augmentation.count: invalid type ..."); keep
+        // it as the field and drop the trailing position it appends.
+        let message = message
+            .split(" at line ")
+            .next()
+            .unwrap_or(&message)
+            .to_string();
+        let (field, what) = match message.split_once(": ") {
+            Some((field, what)) if !field.contains(' ') => {
+                (Some(field.to_string()), what.to_string())
+            }
+            _ => (None, message.clone()),
+        };
+        let field = match (field, unknown_field_name(&message)) {
+            (Some(prefix), Some(name)) => Some(format!("{prefix}.{name}")),
+            (prefix, name) => prefix.or(name),
+        };
+        Error::Parse {
+            location: Location {
+                path: path.to_path_buf(),
+                line,
+                field,
+            },
+            message: what,
+        }
+    })
+}
+
+fn unknown_field_name(message: &str) -> Option<String> {
+    let rest = message
+        .split("unknown field `")
+        .nth(1)
+        .or_else(|| message.split("missing field `").nth(1))?;
+    Some(rest.split('`').next()?.to_string())
 }
 
 #[cfg(test)]

@@ -3,7 +3,7 @@
 use std::f64::consts::PI;
 use std::fmt::Write as _;
 
-use drom_core::{ObjectPose, Pose};
+use drom_core::Pose;
 use nalgebra::{UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -266,13 +266,5 @@ fn nearest_roll(target: Pose, current: &Pose) -> Pose {
         flipped
     } else {
         target
-    }
-}
-
-/// Helper for recipes: an object pose from degrees.
-pub fn object(x: f64, y: f64, z: f64, yaw_deg: f64) -> ObjectPose {
-    ObjectPose {
-        position: [x, y, z],
-        yaw_rad: yaw_deg.to_radians(),
     }
 }

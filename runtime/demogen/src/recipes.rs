@@ -10,7 +10,13 @@ use std::f64::consts::PI;
 use drom_core::{ObjectPose, Pose};
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 
-use crate::motion::object;
+/// Helper for recipes: an object pose from degrees.
+pub fn object(x: f64, y: f64, z: f64, yaw_deg: f64) -> ObjectPose {
+    ObjectPose {
+        position: [x, y, z],
+        yaw_rad: yaw_deg.to_radians(),
+    }
+}
 
 pub struct Range {
     pub x: [f64; 2],

@@ -12,6 +12,7 @@ pub mod config;
 pub mod data;
 mod error;
 pub mod eval;
+mod manifest;
 pub mod model;
 pub mod normalize;
 mod parallel;

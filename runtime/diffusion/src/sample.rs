@@ -8,9 +8,9 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
 use crate::DiffusionError;
-use crate::checkpoint::CheckpointManifest;
 use crate::config::Prediction;
 use crate::data::SkillMeta;
+use crate::manifest::CheckpointManifest;
 use crate::model::{Conditioning, OBJECT_FEATURES, TemporalUnet, timestep_embedding};
 use crate::schedule::NoiseSchedule;
 
