@@ -30,7 +30,6 @@ use tokio::sync::mpsc;
 
 use crate::Cli;
 use crate::language::{RouterArgs, args_json};
-use crate::load::Loaded;
 use crate::tasks::{LlmArgs, load_scene};
 
 #[derive(clap::Args)]
@@ -881,16 +880,7 @@ impl Session {
             _ => {
                 // The generation's skills and robots, as requests see them (a folder that
                 // broke serves its last good version here too).
-                let loaded = Loaded {
-                    robots: drom_core::robot::RobotSet {
-                        robots: generation.registry.robots.robots.clone(),
-                        errors: Vec::new(),
-                    },
-                    skills: drom_core::skill::SkillSet {
-                        skills: generation.registry.skills.skills.clone(),
-                        errors: Vec::new(),
-                    },
-                };
+                let loaded = generation.registry.loaded();
                 let ready = crate::diffusion::ready_from(
                     loaded,
                     &model_dir(),

@@ -149,6 +149,18 @@ pub(crate) fn print_set_aside(router: &Router) {
 }
 
 impl Language {
+    /// The request pipeline over this registry and router, deferring to `planner`.
+    pub(crate) fn pipeline<'a>(
+        &'a self,
+        planner: &'a drom_session::LazyPlanner,
+    ) -> drom_session::Pipeline<'a> {
+        drom_session::Pipeline {
+            registry: &self.registry,
+            language: &self.stack,
+            planner,
+        }
+    }
+
     pub(crate) fn classify(&self, text: &str) -> anyhow::Result<Classified> {
         Ok(self
             .stack

@@ -11,7 +11,7 @@ use drom_planner::compile::save;
 use drom_planner::{Decision, Planned, Planner};
 use drom_script::{ScriptHost, TrajectorySource};
 use drom_session::{
-    Deferral, LazyPlanner, Pipeline, PlannerChoice, PlannerOptions, Route, Scripted, script_of,
+    Deferral, LazyPlanner, PlannerChoice, PlannerOptions, Route, Scripted, script_of,
 };
 use notify::Watcher;
 use serde_json::json;
@@ -479,11 +479,7 @@ pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
     let scene = load_scene(&args.scene.scene)?;
     let language = prepare(cli, &args.router)?;
     let planner = LazyPlanner::new(args.llm.options());
-    let pipeline = Pipeline {
-        registry: &language.registry,
-        language: &language.stack,
-        planner: &planner,
-    };
+    let pipeline = language.pipeline(&planner);
     let world = language.registry.world(&scene);
     let scripted = pipeline.script_for(&args.request, &world)?;
     if cli.json {
@@ -637,11 +633,7 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
     }
     let language = prepare(cli, &args.router)?;
     let planner = LazyPlanner::new(args.llm.options());
-    let pipeline = Pipeline {
-        registry: &language.registry,
-        language: &language.stack,
-        planner: &planner,
-    };
+    let pipeline = language.pipeline(&planner);
     let world = language.registry.world(&scene);
     let bar = progress_bar(cli, lines.len());
     let report = drom_eval::system(
@@ -767,11 +759,7 @@ pub fn eval_tasks(cli: &Cli, args: &EvalTasksArgs) -> anyhow::Result<ExitCode> {
         .context("running tasks needs a trained diffusion model (`drom train`)")?
         .candidate_source(10);
     let planner = LazyPlanner::new(args.llm.options());
-    let pipeline = Pipeline {
-        registry: &language.registry,
-        language: &language.stack,
-        planner: &planner,
-    };
+    let pipeline = language.pipeline(&planner);
     let options = drom_eval::TasksOptions {
         placement_seed: args.placement_seed,
         fixed_drawer: args.fixed_drawer,

@@ -75,7 +75,15 @@ impl Guards {
         let id = &skill.spec.id.0;
         let empty = BTreeSet::new();
         let forms = self.forms.get(id).unwrap_or(&empty);
-        Ok(unfamiliar_opening(text, id, forms, &ids)
+        // An argument's name ("red one, lift it") is passed over; an object found by type
+        // ("the drawer's still open") is the skill's own wording.
+        let kinds = argument_kinds(skills);
+        let arguments: Vec<String> = objects
+            .iter()
+            .filter(|o| kinds.contains(&o.kind.as_str()))
+            .map(|o| o.id.0.clone())
+            .collect();
+        Ok(unfamiliar_opening(text, id, forms, &arguments)
             .map(|why| (PlannerReason::UnfamiliarAction, why)))
     }
 }
@@ -234,7 +242,7 @@ fn word_forms(word: &str) -> Vec<String> {
 }
 
 /// Why `text` may not ask for `skill`'s action, if it may not: the first word of its
-/// routing text that is not in [`NOT_THE_ACTION`] nor one of the scene's `objects`
+/// routing text that is not in [`NOT_THE_ACTION`] nor one of the `arguments` it names
 /// appears in none of the skill's utterances or its description, in any of its forms
 /// ([`word_forms`]; the skill's own `forms` are computed once, by [`Guards::new`]).
 /// Similarity weighs the object phrase over the verb, so "crush the red cube" lands near
@@ -244,14 +252,26 @@ fn unfamiliar_opening(
     text: &str,
     skill: &str,
     forms: &BTreeSet<String>,
-    objects: &[String],
+    arguments: &[String],
 ) -> Option<String> {
     let core = crate::routing_text(text);
     let opening = crate::words(&core).find(|w| {
-        !NOT_THE_ACTION.contains(&w.as_str()) && !objects.iter().any(|o| o.eq_ignore_ascii_case(w))
+        !NOT_THE_ACTION.contains(&w.as_str())
+            && !arguments.iter().any(|o| o.eq_ignore_ascii_case(w))
     })?;
     let known = word_forms(&opening).iter().any(|f| forms.contains(f));
     (!known).then(|| format!("it opens with `{opening}`, which none of `{skill}`'s examples use"))
+}
+
+/// The kinds of object some skill takes as a parameter (`cube`): what a call is given,
+/// where every other object is found by type.
+fn argument_kinds(skills: &SkillSet) -> Vec<&str> {
+    skills
+        .skills
+        .iter()
+        .flat_map(|skill| skill.spec.parameters())
+        .map(|slot| slot.kind.as_str())
+        .collect()
 }
 
 /// The ids of `objects`.
@@ -333,8 +353,8 @@ const SEQUENCING_WORDS: [&str; 6] = ["then", "after", "afterwards", "before", "f
 
 /// Why `text` asks for more than one call of `skill`, if it does: it sequences actions
 /// ("… then close it"), names more of the scene's objects than the skill takes as
-/// parameters (objects of a kind it takes as a fixture, "the drawer" for
-/// place_in_drawer, are its own and do not count; a skill
+/// parameters (only objects of a kind some skill takes as a parameter count: the
+/// drawer, the battery or the dock are found by type, never passed; a skill
 /// that starts holding something is not told which: naming the held object too, as in
 /// "stack the red cube on the blue one", asks for it to be picked first), or names a kind
 /// of object the skill neither acts on nor speaks of in its examples ("… in the
@@ -383,16 +403,12 @@ fn beyond_one_call(
         .iter()
         .filter(|slot| slot.role == SlotRole::Parameter)
         .count();
-    let fixtures: Vec<&str> = skill
-        .spec
-        .objects
-        .iter()
-        .filter(|slot| slot.role == SlotRole::Fixture)
-        .map(|slot| slot.kind.as_str())
-        .collect();
+    // Only objects a call can be given count: those of a kind some skill takes as a
+    // parameter. The others (the drawer, the battery, the dock) are found by type.
+    let arguments = argument_kinds(skills);
     let named: Vec<&SceneObject> = objects
         .iter()
-        .filter(|o| mentions(&o.id.0) && !fixtures.contains(&o.kind.as_str()))
+        .filter(|o| mentions(&o.id.0) && arguments.contains(&o.kind.as_str()))
         .collect();
     if named.len() > parameters {
         return Some(format!(
@@ -464,7 +480,11 @@ mod tests {
 
     fn beyond(text: &str, skill: &str) -> Option<String> {
         let skills = skills();
-        let mut objects: Vec<(&str, &str)> = vec![("drawer", "drawer"), ("battery", "battery")];
+        let mut objects: Vec<(&str, &str)> = vec![
+            ("drawer", "drawer"),
+            ("battery", "battery"),
+            ("dock", "battery_dock"),
+        ];
         let cubes = cubes();
         objects.extend(cubes.iter().map(|c| (c.as_str(), "cube")));
         beyond_one_call(
@@ -486,7 +506,7 @@ mod tests {
             (
                 "stash the blue block away in the drawer and shut it",
                 "pick_cube",
-                "2 objects",
+                "drawer",
             ),
             ("put a cube away in the drawer", "pick_cube", "a drawer"),
             (
@@ -522,8 +542,9 @@ mod tests {
             ),
             ("could you put the bottle at the target?", "place_bottle"),
             ("stir the container contents", "stir"),
-            // The battery is pick_battery's own object, not a second one.
+            // Objects found by type are not arguments: naming them asks for nothing more.
             ("pick up the battery", "pick_battery"),
+            ("now put the battery back onto the dock", "place_battery"),
         ];
         for (text, skill) in single {
             assert_eq!(beyond(text, skill), None, "{text}");
@@ -583,6 +604,11 @@ mod tests {
             assert_eq!(opening(familiar, "pick_cube"), None, "{familiar}");
         }
         assert_eq!(opening("Pressing the button", "button"), None);
+        // The drawer is close_drawer's own object, not an argument to pass over.
+        assert_eq!(
+            opening("the drawer's still open, shut it", "close_drawer"),
+            None
+        );
     }
 
     #[test]

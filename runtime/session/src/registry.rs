@@ -32,6 +32,21 @@ impl Registry {
         Ok(Registry { robots, skills })
     }
 
+    /// A copy of what loaded, without the load errors (a long-lived source or a thread
+    /// keeps it; the errors stay with the registry that reports them).
+    pub fn loaded(&self) -> Registry {
+        Registry {
+            robots: RobotSet {
+                robots: self.robots.robots.clone(),
+                errors: Vec::new(),
+            },
+            skills: SkillSet {
+                skills: self.skills.skills.clone(),
+                errors: Vec::new(),
+            },
+        }
+    }
+
     /// Every load error, `path:line: field: what`, robots first.
     pub fn errors(&self) -> Vec<String> {
         self.robots

@@ -53,11 +53,8 @@ impl ServedModel {
 /// The diffusion model as a script executor's candidate source: each call's objects from
 /// the perceived scene, `n` candidates from the current pose, accepted ones best first.
 pub fn diffusion_source(registry: &Registry, generator: Generator, n: usize) -> CandidateSource {
-    let robots = drom_core::robot::RobotSet {
-        robots: registry.robots.robots.clone(),
-        errors: Vec::new(),
-    };
-    let skills = registry.skills.skills.clone();
+    let Registry { robots, skills } = registry.loaded();
+    let skills = skills.skills;
     let mut generator = generator;
     // Every call of a run draws its own noise (a run of many requests would otherwise
     // repeat one failure for every request that starts the same way), and the same
@@ -84,11 +81,8 @@ pub fn diffusion_source(registry: &Registry, generator: Generator, n: usize) -> 
 /// The diffusion model as a dry run's trajectory source: the best accepted of `n`
 /// candidates for each call, seeded by the call's step.
 pub fn trajectory_source(registry: &Registry, generator: Generator, n: usize) -> TrajectorySource {
-    let robots = drom_core::robot::RobotSet {
-        robots: registry.robots.robots.clone(),
-        errors: Vec::new(),
-    };
-    let skills = registry.skills.skills.clone();
+    let Registry { robots, skills } = registry.loaded();
+    let skills = skills.skills;
     let mut generator = generator;
     Box::new(move |call, scene: &Scene, pose: &Pose| {
         let (skill, robot) = skill_and_robot(&skills, &robots, &call.skill)?;
