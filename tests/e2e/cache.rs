@@ -60,6 +60,7 @@ fn a_changed_skill_invalidates_only_its_own_entry() {
     assert_eq!((second.n_generated(), second.n_cached()), (0, 2));
     assert!(matches!(second.combined, Combined::Unchanged));
 
+    // Wording is not motion: new utterances leave every entry and the dataset as they are.
     let utterances = skills.path().join("stack_cube/utterances.txt");
     let text = std::fs::read_to_string(&utterances).unwrap();
     std::fs::write(
@@ -67,11 +68,19 @@ fn a_changed_skill_invalidates_only_its_own_entry() {
         format!("{text}set it down on top of that cube\n"),
     )
     .unwrap();
+    let worded = run(skills.path(), &cache, 7);
+    assert_eq!((worded.n_generated(), worded.n_cached()), (0, 2));
+    assert!(matches!(worded.combined, Combined::Unchanged));
+
+    // Any edit of skill.yaml (DMP, augmentation, ranges) makes that skill's entry anew.
+    let yaml = skills.path().join("stack_cube/skill.yaml");
+    let text = std::fs::read_to_string(&yaml).unwrap();
+    std::fs::write(&yaml, format!("{text}# reviewed\n")).unwrap();
     let third = run(skills.path(), &cache, 7);
     assert_eq!(outcome(&third, "stack_cube"), "generated");
     assert_eq!(outcome(&third, "pick_cube"), "cached");
     assert!(matches!(third.combined, Combined::Written));
-    // Utterances do not change trajectories: same bytes, a new manifest.
+    // A comment does not change trajectories: same bytes, a new manifest.
     assert_eq!(std::fs::read(cache.dataset_path()).unwrap(), bytes);
     let stack_entries = std::fs::read_dir(cache.entries_dir())
         .unwrap()

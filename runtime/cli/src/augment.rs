@@ -3,11 +3,10 @@ use std::sync::Mutex;
 
 use drom_core::DEFAULT_HORIZON;
 use drom_dataset::{BuildOptions, Cache, Combined, SkillOutcome, build_with, drom_home};
-use indicatif::{ProgressBar, ProgressStyle};
 use serde_json::json;
 
 use crate::Cli;
-use crate::load::{load, n_errors, print_errors};
+use crate::load::{load, n_errors, print_errors, progress_bar};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -47,17 +46,7 @@ pub fn run(cli: &Cli, args: &Args) -> anyhow::Result<ExitCode> {
         print_errors(&loaded);
     }
     let cache = Cache::new(drom_home());
-    let bar = if cli.json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(loaded.skills.skills.len() as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} augmenting [{bar:30}] {pos}/{len} skills {msg} ({elapsed})",
-        )?
-        .progress_chars("=> "),
-    );
+    let bar = progress_bar(cli, loaded.skills.skills.len(), "augmenting");
     let last = Mutex::new(String::new());
     let options = BuildOptions {
         seed: args.seed,
@@ -167,11 +156,7 @@ pub fn run(cli: &Cli, args: &Args) -> anyhow::Result<ExitCode> {
             combined_text(&report.combined)
         );
     }
-    Ok(if failed {
-        ExitCode::FAILURE
-    } else {
-        ExitCode::SUCCESS
-    })
+    Ok(crate::load::exit_code(!failed))
 }
 
 fn combined_text(combined: &Combined) -> String {

@@ -10,22 +10,23 @@ use std::time::{Duration, Instant};
 use anyhow::{Context, anyhow, bail};
 use burn::prelude::Device;
 use drom_core::skill::Skill;
-use drom_core::{ObjectPose, Pose, Waypoint};
+use drom_core::{ObjectPose, Pose};
 use drom_dataset::drom_home;
-use drom_diffusion::{DiffusionModel, EpochRecord, RankLimits, TrainObserver, rank};
-use drom_language::{Encoder, default_model_dir};
-use drom_session::{Known, TrainJob, Trained};
-use indicatif::{ProgressBar, ProgressStyle};
-use plotters::prelude::*;
+use drom_diffusion::{EpochRecord, TrainObserver};
+use drom_language::Encoder;
+use drom_session::{GenerateRequest, Home, Known, Served, Start, TrainJob, Trained};
+use indicatif::ProgressBar;
 use serde_json::json;
 
 use crate::Cli;
-use crate::load::{Loaded, load, print_errors};
-use crate::plot::{Curve, PALETTE, draw};
+use crate::load::{load_reporting, progress_bar};
+use drom_plot::{Curve, GREY, PALETTE};
 
 #[derive(clap::Args, Clone)]
 pub struct ModelArgs {
-    /// Checkpoint directory (default: `$DROM_HOME/models/diffusion/default`).
+    /// Checkpoint directory (default: `$DROM_HOME/models/diffusion/default`; to read, the
+    /// release checkpoint `models/diffusion/release` shipped with the code when that has
+    /// none).
     #[arg(long)]
     model: Option<PathBuf>,
     /// Compute device: `cpu`, or `wgpu` (in a build with `--features wgpu`).
@@ -37,7 +38,14 @@ impl ModelArgs {
     fn dir(&self) -> PathBuf {
         self.model
             .clone()
-            .unwrap_or_else(|| drom_home().join("models").join("diffusion").join("default"))
+            .unwrap_or_else(|| Home::from_env().served_model_dir())
+    }
+
+    /// Where `drom train` writes: `--model`, else this home's own checkpoint.
+    fn train_dir(&self) -> PathBuf {
+        self.model
+            .clone()
+            .unwrap_or_else(|| Home::from_env().default_model_dir())
     }
 
     fn device(&self) -> anyhow::Result<Device> {
@@ -208,12 +216,9 @@ impl TrainObserver for Bar {
 }
 
 pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
-    let loaded = load(cli)?;
-    if !cli.json {
-        print_errors(&loaded);
-    }
+    let loaded = load_reporting(cli)?;
     let job = TrainJob {
-        dir: args.model.dir(),
+        dir: args.model.train_dir(),
         device: args.model.device()?,
         config: args.config.clone(),
         epochs: args.epochs,
@@ -233,17 +238,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
             Known::Served
         },
     };
-    let bar = if cli.json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(1)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} [{bar:30}] {pos}/{len} steps {msg} ({elapsed}, eta {eta})",
-        )?
-        .progress_chars("=> "),
-    );
+    let bar = progress_bar(cli, 1, "training");
     let started = Instant::now();
     let mut observer = Bar {
         bar,
@@ -293,7 +288,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
     } = trained?;
     let dir = &job.dir;
     let png = dir.join("loss.png");
-    draw_losses(&png, &history).map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
+    draw_losses(&png, &history).map_err(|e| anyhow!(e))?;
     if cli.json {
         println!(
             "{}",
@@ -324,124 +319,35 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
 }
 
 /// The loss curve of a run, train and validation, on a log scale.
-pub(crate) fn draw_losses(
-    path: &Path,
-    history: &[EpochRecord],
-) -> Result<(), Box<dyn std::error::Error>> {
-    let _ = plotters::style::register_font(
-        "sans-serif",
-        plotters::style::FontStyle::Normal,
-        dejavu::sans::regular(),
-    );
-    let root = BitMapBackend::new(path, (900, 540)).into_drawing_area();
-    root.fill(&WHITE)?;
-    let values = history
+pub(crate) fn draw_losses(png: &Path, history: &[EpochRecord]) -> Result<(), String> {
+    let points: Vec<drom_plot::LossPoint> = history
         .iter()
-        .flat_map(|r| std::iter::once(r.train_loss).chain(r.val_loss));
-    let (lo, hi) = values.fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-        (lo.min(v), hi.max(v))
-    });
-    let (lo, hi) = if lo.is_finite() && lo > 0.0 {
-        (lo * 0.8, hi * 1.25)
-    } else {
-        (1e-4, 1.0)
-    };
-    let epochs = history.last().map_or(1, |r| r.epoch + 1) as f64;
-    let mut chart = ChartBuilder::on(&root)
-        .caption("diffusion loss (ε-MSE)", ("sans-serif", 22))
-        .margin(12)
-        .x_label_area_size(36)
-        .y_label_area_size(64)
-        .build_cartesian_2d(0f64..epochs, (lo..hi).log_scale())?;
-    chart
-        .configure_mesh()
-        .x_desc("epoch")
-        .y_desc("loss")
-        .draw()?;
-    chart
-        .draw_series(LineSeries::new(
-            history.iter().map(|r| (r.epoch as f64 + 1.0, r.train_loss)),
-            &PALETTE[0],
-        ))?
-        .label("train")
-        .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PALETTE[0]));
-    if history.iter().any(|r| r.val_loss.is_some()) {
-        chart
-            .draw_series(LineSeries::new(
-                history
-                    .iter()
-                    .filter_map(|r| r.val_loss.map(|v| (r.epoch as f64 + 1.0, v))),
-                &PALETTE[1],
-            ))?
-            .label("validation")
-            .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], PALETTE[1]));
-    }
-    chart.configure_series_labels().border_style(BLACK).draw()?;
-    root.present()?;
-    Ok(())
+        .map(|r| drom_plot::LossPoint {
+            epoch: r.epoch,
+            train: r.train_loss,
+            val: r.val_loss,
+        })
+        .collect();
+    drom_plot::losses(png, &points).map_err(|e| format!("cannot draw {}: {e}", png.display()))
 }
 
-/// A loaded model checked against the registry.
-pub(crate) struct Ready {
-    pub(crate) loaded: Loaded,
-    pub(crate) model: DiffusionModel,
-    pub(crate) encoder: Arc<Encoder>,
-}
-
-pub(crate) fn ready(cli: &Cli, args: &ModelArgs) -> anyhow::Result<Ready> {
-    let loaded = load(cli)?;
-    if !cli.json {
-        print_errors(&loaded);
-    }
+/// The checkpoint `args` name, checked against the skills; warns of the skills changed
+/// since it was trained.
+pub(crate) fn ready(cli: &Cli, args: &ModelArgs) -> anyhow::Result<Served> {
+    let loaded = load_reporting(cli)?;
     let encoder = Arc::new(Encoder::load(
-        &default_model_dir(&drom_home()),
+        &Home::from_env().minilm_dir(),
         &Device::flex(),
     )?);
-    ready_from(loaded, &args.dir(), args.device()?, encoder, !cli.json)
-}
-
-/// The checkpoint in `dir` for the skills of `loaded`, on `device`, with the sentence
-/// encoder that embeds requests; `warn` prints the skills changed since it was trained.
-pub(crate) fn ready_from(
-    loaded: Loaded,
-    dir: &Path,
-    device: Device,
-    encoder: Arc<Encoder>,
-    warn: bool,
-) -> anyhow::Result<Ready> {
-    let served = drom_session::ServedModel::load(dir, &device, &loaded)?;
-    if !served.changed.is_empty() && warn {
+    let served = Served::load(loaded, &args.dir(), &args.device()?, encoder)?;
+    if !served.changed.is_empty() && !cli.json {
         eprintln!(
             "warning: changed since {} was trained: {} (retrain with `drom train`)",
-            dir.display(),
+            args.dir().display(),
             served.changed.join(", ")
         );
     }
-    Ok(Ready {
-        loaded,
-        model: served.model,
-        encoder,
-    })
-}
-
-impl Ready {
-    /// The executor's candidate source: `n` candidates a call.
-    pub(crate) fn candidate_source(self, n: usize) -> drom_host::executor::CandidateSource {
-        drom_session::diffusion_source(
-            &self.loaded,
-            drom_session::Generator::new(self.model, self.encoder),
-            n,
-        )
-    }
-
-    /// The dry run's trajectory source: the best of `n` candidates a call.
-    pub(crate) fn trajectory_source(self, n: usize) -> drom_script::TrajectorySource {
-        drom_session::trajectory_source(
-            &self.loaded,
-            drom_session::Generator::new(self.model, self.encoder),
-            n,
-        )
-    }
+    Ok(served)
 }
 
 #[derive(clap::Args)]
@@ -456,7 +362,7 @@ pub struct GenerateArgs {
     objects: Vec<ObjectPose>,
     /// Start pose `x,y,z` or `x,y,z,qx,qy,qz,qw` (default: the robot's home); the gripper starts as in the skill's data.
     #[arg(long, value_parser = parse_start)]
-    start: Option<Waypoint>,
+    start: Option<Start>,
     /// Condition on this request's embedding instead of the skill's description.
     #[arg(long)]
     text: Option<String>,
@@ -501,88 +407,47 @@ fn parse_object(text: &str) -> Result<ObjectPose, String> {
     }
 }
 
-fn parse_start(text: &str) -> Result<Waypoint, String> {
+fn parse_start(text: &str) -> Result<Start, String> {
     match parse_numbers(text)?.as_slice() {
-        [x, y, z] => Ok(Waypoint([*x, *y, *z, f64::NAN, 0.0, 0.0, 0.0, -1.0])),
-        [x, y, z, qx, qy, qz, qw] => {
-            let pose = Pose::from_xyz_quat([*x, *y, *z], [*qx, *qy, *qz, *qw]);
-            Ok(Waypoint::from_pose(&pose, -1.0))
-        }
+        [x, y, z] => Ok(Start::Position([*x, *y, *z])),
+        [x, y, z, qx, qy, qz, qw] => Ok(Start::Pose(Pose::from_xyz_quat(
+            [*x, *y, *z],
+            [*qx, *qy, *qz, *qw],
+        ))),
         _ => Err(format!("`{text}`: expected x,y,z or x,y,z,qx,qy,qz,qw")),
     }
 }
 
 pub fn generate(cli: &Cli, args: &GenerateArgs) -> anyhow::Result<ExitCode> {
     let ready = ready(cli, &args.model)?;
-    let skill = ready.loaded.skills.get(&args.skill).ok_or_else(|| {
-        anyhow!(
+    if ready.registry.skills.get(&args.skill).is_none() {
+        bail!(
             "no valid skill `{}` in {}",
             args.skill,
             cli.skills.display()
-        )
-    })?;
-    let robot = ready
-        .loaded
-        .robots
-        .get(&skill.spec.robot)
-        .ok_or_else(|| anyhow!("robot `{}` is not loaded", skill.spec.robot))?;
-    // The skill's data says how the gripper starts (a stack starts holding the cube).
-    let gripper = ready
-        .model
-        .skill(&args.skill)?
-        .gripper_pattern
-        .first()
-        .map_or(-1.0, |&g| f64::from(g));
-    let home = Waypoint::from_pose(&robot.home, gripper);
-    let start = match args.start {
-        // Position only: keep the home orientation.
-        Some(w) if w.0[3].is_nan() => Waypoint([
-            w.0[0], w.0[1], w.0[2], home.0[3], home.0[4], home.0[5], home.0[6], gripper,
-        ]),
-        Some(mut w) => {
-            w.0[7] = gripper;
-            w
-        }
-        None => home,
-    };
-    let text = args
-        .text
-        .clone()
-        .unwrap_or_else(|| skill.spec.description.clone());
-    let embedding = ready
-        .encoder
-        .encode(&[text.as_str()])?
-        .pop()
-        .ok_or_else(|| anyhow!("the encoder returned nothing"))?;
-    let started = Instant::now();
-    let steps = args
-        .steps
-        .unwrap_or(ready.model.manifest.config.diffusion.ddim_steps);
-    let temperature = match args.temperature {
-        Some(t) => t,
-        None => ready
-            .loaded
-            .skills
-            .get(&args.skill)
-            .map_or(1.0, |s| s.spec.sampling.temperature),
-    };
-    let options = drom_diffusion::SampleOptions {
-        ddim_steps: Some(steps),
-        temperature,
-    };
-    let trajectories = ready.model.sample_with(
-        &args.skill,
-        &embedding,
-        &args.objects,
-        &start,
-        args.n,
-        args.seed,
-        &options,
+        );
+    }
+    let generated = drom_session::generate(
+        &ready.registry,
+        &ready.model,
+        &ready.encoder,
+        &GenerateRequest {
+            skill: args.skill.clone(),
+            objects: args.objects.clone(),
+            start: args.start.unwrap_or(Start::Home),
+            text: args.text.clone(),
+            n: args.n,
+            seed: args.seed,
+            steps: args.steps,
+            temperature: args.temperature,
+        },
     )?;
-    let elapsed = started.elapsed();
-    let meta = ready.model.skill(&args.skill)?;
-    let ranked = rank(trajectories, &RankLimits::for_skill(meta, robot.workspace));
-
+    let (ranked, steps, elapsed, text) = (
+        &generated.ranked,
+        generated.steps,
+        generated.elapsed,
+        &generated.text,
+    );
     let png = args.png.clone().unwrap_or_else(|| {
         drom_home()
             .join("plots")
@@ -596,17 +461,13 @@ pub fn generate(cli: &Cli, args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         .candidates
         .iter()
         .enumerate()
-        .map(|(i, c)| Curve {
-            t: (0..c.waypoints.len())
-                .map(|j| j as f64 / (c.waypoints.len().max(2) - 1) as f64)
-                .collect(),
-            values: c.waypoints.iter().map(|w| w.0).collect(),
-            color: if c.rejection.is_some() {
-                RGBColor(190, 190, 190)
-            } else {
-                PALETTE[i % PALETTE.len()]
-            },
-            demo: ranked.best == Some(i),
+        .map(|(i, c)| {
+            let color = match c.rejection {
+                Some(_) => GREY,
+                None => PALETTE[i % PALETTE.len()],
+            };
+            let values = c.waypoints.iter().map(|w| w.0).collect();
+            Curve::evenly(values, color, ranked.best == Some(i))
         })
         .collect();
     let object_xy: Vec<(f64, f64)> = args
@@ -621,7 +482,7 @@ pub fn generate(cli: &Cli, args: &GenerateArgs) -> anyhow::Result<ExitCode> {
         ranked.accepted(),
         steps
     );
-    draw(&png, &title, &curves, &object_xy)
+    drom_plot::trajectories(&png, &title, &curves, &object_xy)
         .map_err(|e| anyhow!("cannot draw {}: {e}", png.display()))?;
     let body = json!({
         "skill": args.skill, "text": text, "seed": args.seed, "ddim_steps": steps,
@@ -663,11 +524,7 @@ pub fn generate(cli: &Cli, args: &GenerateArgs) -> anyhow::Result<ExitCode> {
             println!("wrote {}", out.display());
         }
     }
-    Ok(if ranked.best.is_some() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    Ok(crate::load::exit_code(ranked.best.is_some()))
 }
 
 #[derive(clap::Args)]
@@ -706,7 +563,7 @@ pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<Exi
         );
     };
     let skills: Vec<&Skill> = ready
-        .loaded
+        .registry
         .skills
         .skills
         .iter()
@@ -715,17 +572,7 @@ pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<Exi
     if skills.is_empty() {
         bail!("no skill to evaluate");
     }
-    let bar = if cli.json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new((skills.len() * sets.len() * args.cases) as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} evaluating [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
-        )?
-        .progress_chars("=> "),
-    );
+    let bar = progress_bar(cli, skills.len() * sets.len() * args.cases, "evaluating");
     let options = drom_eval::kinematic::KinematicOptions {
         cases: args.cases,
         n: args.n,
@@ -733,25 +580,15 @@ pub fn eval_kinematic(cli: &Cli, args: &EvalKinematicArgs) -> anyhow::Result<Exi
         steps: args.steps,
         temperature: args.temperature,
     };
-    let reports = drom_eval::kinematic::kinematic(
-        &ready.model,
-        &ready.encoder,
-        &ready.loaded,
-        &skills,
-        &sets,
-        &options,
-        &mut |label| {
+    let reports =
+        drom_eval::kinematic::kinematic(&ready, &skills, &sets, &options, &mut |label| {
             bar.set_message(label.to_string());
             bar.inc(1);
-        },
-    )?;
+        })?;
     bar.finish_and_clear();
     if cli.json {
-        let body: serde_json::Map<String, serde_json::Value> = reports
-            .iter()
-            .map(|(name, r)| (name.clone(), json!(r)))
-            .collect();
-        println!("{}", serde_json::Value::Object(body));
+        let body: std::collections::BTreeMap<_, _> = reports.iter().map(|(n, r)| (n, r)).collect();
+        println!("{}", serde_json::to_string(&body)?);
         return Ok(ExitCode::SUCCESS);
     }
     for (name, per_skill) in &reports {

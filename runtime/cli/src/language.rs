@@ -1,6 +1,5 @@
 //! `drom classify` and `drom eval language`.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -10,11 +9,7 @@ use drom_session::Registry;
 use serde_json::json;
 
 use crate::Cli;
-use crate::load::{load, print_errors};
-
-/// The cubes of the paper's Franka prompt: the objects a request may name until
-/// perception reports a real scene.
-const DEFAULT_OBJECTS: &str = "red,blue,green,black,purple,gray,yellow";
+use crate::load::load_reporting;
 
 #[derive(clap::Args, Clone)]
 pub struct RouterArgs {
@@ -41,7 +36,7 @@ pub struct RouterArgs {
     #[arg(long)]
     no_resolve: bool,
     /// Object ids in the scene that a request may name (comma-separated cubes).
-    #[arg(long, default_value = DEFAULT_OBJECTS, value_delimiter = ',')]
+    #[arg(long, default_values = drom_session::DEFAULT_OBJECTS, value_delimiter = ',')]
     pub(crate) objects: Vec<String>,
 }
 
@@ -102,10 +97,7 @@ pub(crate) struct Language {
 }
 
 pub(crate) fn prepare(cli: &Cli, args: &RouterArgs) -> anyhow::Result<Language> {
-    let registry = load(cli)?;
-    if !cli.json {
-        print_errors(&registry);
-    }
+    let registry = load_reporting(cli)?;
     let stack = drom_session::Language::open(
         &drom_session::Home::from_env(),
         &registry.skills.skills,
@@ -117,18 +109,7 @@ pub(crate) fn prepare(cli: &Cli, args: &RouterArgs) -> anyhow::Result<Language> 
     Ok(Language {
         registry,
         stack,
-        objects: args
-            .objects
-            .iter()
-            .map(|id| drom_core::SceneObject {
-                id: drom_core::ObjectId(id.clone()),
-                kind: "cube".to_string(),
-                pose: drom_core::ObjectPose {
-                    position: [0.0; 3],
-                    yaw_rad: 0.0,
-                },
-            })
-            .collect(),
+        objects: drom_session::named_cubes(&args.objects),
     })
 }
 
@@ -168,14 +149,6 @@ impl Language {
     }
 }
 
-pub(crate) fn args_json(args: &BTreeMap<String, Argument>) -> serde_json::Value {
-    json!(
-        args.iter()
-            .map(|(k, v)| (k.clone(), json!(v)))
-            .collect::<serde_json::Map<_, _>>()
-    )
-}
-
 pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
     let language = prepare(cli, &args.router)?;
     let started = std::time::Instant::now();
@@ -185,29 +158,14 @@ pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
         println!(
             "{}",
             serde_json::to_string_pretty(
-                &json!({"request": args.request, "decision": result.routing.decision, "set": result.routing.set, "resolved_from": result.routing.resolved_from, "args": args_json(&result.args), "candidates": result.routing.candidates, "elapsed_ms": elapsed_ms})
+                &json!({"request": args.request, "decision": result.routing.decision, "set": result.routing.set, "resolved_from": result.routing.resolved_from, "args": result.args, "candidates": result.routing.candidates, "elapsed_ms": elapsed_ms})
             )?
         );
         return Ok(ExitCode::SUCCESS);
     }
     match &result.routing.decision {
         Decision::Skill { skill } => println!("route: skill `{skill}`"),
-        Decision::Planner { reason } => println!(
-            "route: planner ({})",
-            match reason {
-                drom_language::PlannerReason::NoSkillFits =>
-                    "no skill fits: out of scope or a multi-step task",
-                drom_language::PlannerReason::Ambiguous => "ambiguous: several skills fit",
-                drom_language::PlannerReason::Compound =>
-                    "one skill fits, but the request asks for more than one call",
-                drom_language::PlannerReason::NotARequest =>
-                    "a question about the world, not a request for an action",
-                drom_language::PlannerReason::UnfamiliarWords =>
-                    "one skill is near, but the request speaks of things no skill does",
-                drom_language::PlannerReason::UnfamiliarAction =>
-                    "one skill is near, but the request opens with a word its examples never use",
-            }
-        ),
+        Decision::Planner { reason } => println!("route: planner ({})", reason.explain()),
     }
     println!("prediction set: {{{}}}", result.routing.set.join(", "));
     if let Some(set) = &result.routing.resolved_from {
@@ -266,7 +224,7 @@ pub fn eval(cli: &Cli, args: &EvalLanguageArgs) -> anyhow::Result<ExitCode> {
             .eval_dir()
             .join("language_confusion.png")
     });
-    crate::heatmap::draw(
+    drom_plot::heatmap(
         &png,
         "language routing: gold (rows) vs decision (columns)",
         &report.rows,

@@ -23,7 +23,6 @@
 mod augment;
 mod dev;
 mod diffusion;
-mod heatmap;
 mod language;
 mod load;
 mod plot;

@@ -7,11 +7,10 @@ use std::process::ExitCode;
 use drom_eval::sim::{SimOptions, SimRow, SimSource};
 use drom_script::FailureCategory;
 use drom_session::Generator;
-use indicatif::{ProgressBar, ProgressStyle};
 
 use crate::Cli;
 use crate::diffusion::{ModelArgs, ready};
-use crate::load::{load, print_errors};
+use crate::load::{load_reporting, progress_bar};
 
 /// Where trajectories come from.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
@@ -60,29 +59,16 @@ pub fn eval_sim(cli: &Cli, args: &EvalSimArgs) -> anyhow::Result<ExitCode> {
             let ready = ready(cli, &args.model)?;
             let mut generator = Generator::new(ready.model, ready.encoder);
             generator.temperature = args.temperature;
-            (ready.loaded, SimSource::Diffusion(Box::new(generator)))
+            (ready.registry, SimSource::Diffusion(Box::new(generator)))
         }
         Source::Dmp => {
-            let loaded = load(cli)?;
-            if !cli.json {
-                print_errors(&loaded);
-            }
+            let loaded = load_reporting(cli)?;
             (loaded, SimSource::Dmp)
         }
     };
     let skills = drom_eval::sim::simulated_skills(&loaded, &args.only)?;
-    let total = skills.len() as u64 * args.seeds * args.rollouts as u64;
-    let bar = if cli.json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(total)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "{spinner} rollouts [{bar:30}] {pos}/{len} {msg} ({elapsed}, eta {eta})",
-        )?
-        .progress_chars("=> "),
-    );
+    let total = skills.len() * args.seeds as usize * args.rollouts;
+    let bar = progress_bar(cli, total, "rollouts");
     let options = SimOptions {
         rollouts: args.rollouts,
         seeds: args.seeds,
@@ -117,18 +103,14 @@ fn print_table(args: &EvalSimArgs, table: &[SimRow]) {
         print!(" {:>12}", short(category));
     }
     println!();
-    for SimRow {
-        skill,
-        rates,
-        categories,
-    } in table
-    {
-        let n = rates.len().max(1) as f64;
-        let mean = rates.iter().sum::<f64>() / n;
-        let std = (rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n).sqrt();
-        print!("{skill:<16} {:>16}", format!("{mean:.1} ± {std:.1}"));
+    for row in table {
+        let (mean, std) = row.mean_std();
+        print!("{:<16} {:>16}", row.skill, format!("{mean:.1} ± {std:.1}"));
         for category in FailureCategory::ALL {
-            print!(" {:>12}", categories.get(&category).copied().unwrap_or(0));
+            print!(
+                " {:>12}",
+                row.categories.get(&category).copied().unwrap_or(0)
+            );
         }
         println!();
     }

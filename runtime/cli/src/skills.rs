@@ -60,9 +60,5 @@ pub fn run(cli: &Cli) -> anyhow::Result<ExitCode> {
         );
         print_errors(&loaded);
     }
-    Ok(if n_errors(&loaded) == 0 {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    Ok(crate::load::exit_code(n_errors(&loaded) == 0))
 }

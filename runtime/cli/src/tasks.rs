@@ -19,7 +19,7 @@ use serde_json::json;
 use crate::Cli;
 use crate::diffusion::{ModelArgs, ready};
 use crate::language::{RouterArgs, prepare};
-use crate::load::{Loaded, load, print_errors};
+use crate::load::{Loaded, load_reporting, progress_bar};
 
 #[derive(clap::Args)]
 pub struct SceneArgs {
@@ -153,14 +153,11 @@ impl LlmArgs {
     /// The planner these flags choose.
     pub(crate) fn options(&self) -> PlannerOptions {
         let choice = match &self.llm_url {
-            Some(url) => PlannerChoice::Http {
-                base_url: url.clone(),
-                model: self.llm_name.clone(),
-                api_key: std::env::var("DROM_LLM_API_KEY")
-                    .or_else(|_| std::env::var("OPENAI_API_KEY"))
-                    .ok(),
-                timeout: Duration::from_secs(self.llm_timeout_s),
-            },
+            Some(url) => PlannerChoice::http_from_env(
+                url.clone(),
+                self.llm_name.clone(),
+                Duration::from_secs(self.llm_timeout_s),
+            ),
             None => PlannerChoice::Embedded {
                 path: self
                     .llm_model
@@ -193,10 +190,7 @@ fn print_refusal(planned: &Planned) {
 }
 
 pub fn plan(cli: &Cli, args: &PlanArgs) -> anyhow::Result<ExitCode> {
-    let loaded = load(cli)?;
-    if !cli.json {
-        print_errors(&loaded);
-    }
+    let loaded = load_reporting(cli)?;
     let scene = load_scene(&args.scene.scene)?;
     let world = loaded.world(&scene);
     let planner = planner(&args.llm)?;
@@ -240,11 +234,7 @@ pub fn plan(cli: &Cli, args: &PlanArgs) -> anyhow::Result<ExitCode> {
             path.display()
         );
     }
-    Ok(if script.is_some() {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    })
+    Ok(crate::load::exit_code(script.is_some()))
 }
 
 /// Generates each call's trajectory with the diffusion model, when one is trained.
@@ -269,6 +259,24 @@ enum RunMode<'a> {
     Robot(&'a str, &'a crate::view::ViewArgs),
 }
 
+/// A script checked and, unless only checked, run: what `--json` prints of it.
+#[derive(serde::Serialize)]
+struct Ran {
+    script: String,
+    ok: bool,
+    /// The robot it ran on; none for a dry run.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    robot: Option<String>,
+    /// Calls the check rehearsed, when it was only checked.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rehearsed: Option<usize>,
+    /// Why the check failed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    rejected: Option<String>,
+    #[serde(flatten)]
+    outcome: Option<drom_session::RunOutcome>,
+}
+
 /// Runs a checked script on a robot: the diffusion model proposes, the host checks and
 /// drives; on a simulator every call is judged by its skill's `success.rhai`.
 #[allow(clippy::too_many_arguments)]
@@ -282,16 +290,15 @@ fn run_on_robot(
     model: &ModelArgs,
     robot_id: &str,
     view: &crate::view::ViewArgs,
-) -> anyhow::Result<ExitCode> {
+) -> anyhow::Result<drom_session::RunOutcome> {
     let spec = loaded
         .robots
         .get(robot_id)
         .with_context(|| format!("no robot `{robot_id}` in {}", cli.robots.display()))?;
     let robot = drom_session::open_robot(spec)?;
-    let source = crate::diffusion::ready(cli, model)
+    let source = ready(cli, model)
         .context("running on a robot needs a trained diffusion model (`drom train`)")?
         .candidate_source(10);
-    let home = drom_session::Home::from_env();
     let slug = drom_planner::compile::slug(name);
     let recorder = view.open(
         name,
@@ -306,7 +313,7 @@ fn run_on_robot(
         source,
         drom_session::RobotRunOptions {
             scene: Some(scene.clone()),
-            frames: Some(home.frames_dir(&slug)),
+            frames: Some(drom_session::Home::from_env().frames_dir(&slug)),
             observer: recorder.map(|r| Box::new(r) as Box<dyn drom_host::executor::Observer>),
         },
     )
@@ -317,50 +324,7 @@ fn run_on_robot(
             run.skipped.join(", ")
         );
     }
-    render_run(cli, name, Some(robot_id), &run.outcome);
-    Ok(exit_code(run.outcome.ok))
-}
-
-fn exit_code(ok: bool) -> ExitCode {
-    if ok {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::FAILURE
-    }
-}
-
-/// A run's outcome as `--json` prints it, or for people.
-fn render_run(cli: &Cli, name: &str, robot: Option<&str>, outcome: &drom_session::RunOutcome) {
-    if cli.json {
-        let mut value = json!(outcome);
-        value["script"] = json!(name);
-        if let Some(robot) = robot {
-            value["robot"] = json!(robot);
-        }
-        println!("{value}");
-        return;
-    }
-    for line in &outcome.output {
-        println!("| {line}");
-    }
-    for call in &outcome.calls {
-        println!(
-            "step {} (line {}): {}  {}  {}",
-            call.step,
-            call.line,
-            call.call,
-            if call.success { "ok" } else { "FAILED" },
-            call.detail
-        );
-    }
-    match (&outcome.error, robot) {
-        (Some(error), _) => eprintln!("error: {error}"),
-        (None, Some(robot)) => println!(
-            "{name}: {} skill calls on {robot}, all succeeded",
-            outcome.calls.len()
-        ),
-        (None, None) => println!("{name}: {} skill calls, all succeeded", outcome.calls.len()),
-    }
+    Ok(run.outcome)
 }
 
 fn check_and_run(
@@ -371,40 +335,93 @@ fn check_and_run(
     scene: &SceneFile,
     model: &ModelArgs,
     mode: RunMode<'_>,
-) -> anyhow::Result<ExitCode> {
+) -> anyhow::Result<Ran> {
+    let mut ran = Ran {
+        script: name.to_string(),
+        ok: false,
+        robot: None,
+        rehearsed: None,
+        rejected: None,
+        outcome: None,
+    };
     let host = loaded.script_host(None);
     let script = match host.check(name, source, &scene.scene) {
         Ok(script) => script,
         Err(failed) => {
-            eprintln!("{failed}");
-            return Ok(ExitCode::FAILURE);
+            ran.rejected = Some(failed.to_string());
+            return Ok(ran);
         }
     };
-    if mode == RunMode::Check {
+    let outcome = match mode {
+        RunMode::Check => {
+            ran.ok = true;
+            ran.rehearsed = Some(script.rehearsed.len());
+            return Ok(ran);
+        }
+        RunMode::Robot(robot_id, view) => {
+            ran.robot = Some(robot_id.to_string());
+            run_on_robot(
+                cli, loaded, &host, &script, name, scene, model, robot_id, view,
+            )?
+        }
+        RunMode::DryRun => {
+            if !cli.json {
+                eprintln!("no --robot given: running as a dry run (nothing moves)");
+            }
+            drom_session::dry_run(
+                &host,
+                &script,
+                &scene.scene,
+                loaded.home_pose(None),
+                trajectory_source(cli, model),
+            )
+        }
+    };
+    ran.ok = outcome.ok;
+    ran.outcome = Some(outcome);
+    Ok(ran)
+}
+
+/// A run for people (`--json` prints the [`Ran`] instead), and its exit code.
+fn render_run(ran: &Ran) -> ExitCode {
+    let name = &ran.script;
+    if let Some(rejected) = &ran.rejected {
+        eprintln!("{rejected}");
+    }
+    if let Some(n) = ran.rehearsed {
         println!(
-            "{name}: ok, {} skill call{} in a rehearsal",
-            script.rehearsed.len(),
-            if script.rehearsed.len() == 1 { "" } else { "s" }
-        );
-        return Ok(ExitCode::SUCCESS);
-    }
-    if let RunMode::Robot(robot_id, view) = mode {
-        return run_on_robot(
-            cli, loaded, &host, &script, name, scene, model, robot_id, view,
+            "{name}: ok, {n} skill call{} in a rehearsal",
+            if n == 1 { "" } else { "s" }
         );
     }
-    if !cli.json {
-        eprintln!("no --robot given: running as a dry run (nothing moves)");
+    if let Some(outcome) = &ran.outcome {
+        for line in &outcome.output {
+            println!("| {line}");
+        }
+        for call in &outcome.calls {
+            println!(
+                "step {} (line {}): {}  {}  {}",
+                call.step,
+                call.line,
+                call.call,
+                if call.success { "ok" } else { "FAILED" },
+                call.detail
+            );
+        }
+        let on = ran
+            .robot
+            .as_ref()
+            .map(|robot| format!(" on {robot}"))
+            .unwrap_or_default();
+        match &outcome.error {
+            Some(error) => eprintln!("error: {error}"),
+            None => println!(
+                "{name}: {} skill calls{on}, all succeeded",
+                outcome.calls.len()
+            ),
+        }
     }
-    let outcome = drom_session::dry_run(
-        &host,
-        &script,
-        &scene.scene,
-        loaded.home_pose(None),
-        trajectory_source(cli, model),
-    );
-    render_run(cli, name, None, &outcome);
-    Ok(exit_code(outcome.ok))
+    crate::load::exit_code(ran.ok)
 }
 
 pub fn run(cli: &Cli, args: &RunArgs) -> anyhow::Result<ExitCode> {
@@ -452,27 +469,33 @@ pub fn run(cli: &Cli, args: &RunArgs) -> anyhow::Result<ExitCode> {
 }
 
 fn run_once(cli: &Cli, args: &RunArgs) -> anyhow::Result<ExitCode> {
-    let loaded = load(cli)?;
-    if !cli.json {
-        print_errors(&loaded);
-    }
+    let loaded = load_reporting(cli)?;
     let scene = load_scene(&args.scene.scene)?;
     let source = std::fs::read_to_string(&args.script)
         .with_context(|| format!("cannot read {}", args.script.display()))?;
+    let mode = match (args.check, args.dry_run, args.scene.robot.as_deref()) {
+        (true, _, _) => RunMode::Check,
+        (false, false, Some(robot)) => RunMode::Robot(robot, &args.scene.view),
+        _ => RunMode::DryRun,
+    };
     let name = args.script.display().to_string();
-    check_and_run(
-        cli,
-        &loaded,
-        &name,
-        &source,
-        &scene,
-        &args.model,
-        match (args.check, args.dry_run, args.scene.robot.as_deref()) {
-            (true, _, _) => RunMode::Check,
-            (false, false, Some(robot)) => RunMode::Robot(robot, &args.scene.view),
-            _ => RunMode::DryRun,
-        },
-    )
+    let ran = check_and_run(cli, &loaded, &name, &source, &scene, &args.model, mode)?;
+    if cli.json {
+        println!("{}", serde_json::to_string(&ran)?);
+        return Ok(crate::load::exit_code(ran.ok));
+    }
+    Ok(render_run(&ran))
+}
+
+/// `drom ask --json`: the answer, where its script was saved and what running it did.
+#[derive(serde::Serialize)]
+struct Asked<'a> {
+    #[serde(flatten)]
+    scripted: &'a Scripted,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    saved: Option<PathBuf>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    run: Option<Ran>,
 }
 
 pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
@@ -482,26 +505,57 @@ pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
     let pipeline = language.pipeline(&planner);
     let world = language.registry.world(&scene);
     let scripted = pipeline.script_for(&args.request, &world)?;
-    if cli.json {
-        println!("{}", serde_json::to_string(&scripted)?);
-    } else {
+    let mut asked = Asked {
+        scripted: &scripted,
+        saved: None,
+        run: None,
+    };
+    if !cli.json {
         println!("route: {}", route_text(&scripted));
     }
     let Some(script) = &scripted.script else {
-        if let Some(planned) = &scripted.planned
-            && !cli.json
-        {
+        if cli.json {
+            println!("{}", serde_json::to_string(&asked)?);
+        } else if let Some(planned) = &scripted.planned {
             print_refusal(planned);
         }
         return Ok(ExitCode::FAILURE);
     };
-    if args.no_run {
-        if !cli.json {
-            print!("{script}");
-        }
-        return Ok(ExitCode::SUCCESS);
+    if !cli.json {
+        print!("{script}");
     }
-    save_and_run(cli, args, &language.registry, &scene, script)
+    if !args.no_run {
+        let path = save(&args.scripts, &args.request, script)?;
+        if !cli.json {
+            println!("saved {}", path.display());
+        }
+        let mode = args
+            .scene
+            .robot
+            .as_deref()
+            .map_or(RunMode::DryRun, |robot| {
+                RunMode::Robot(robot, &args.scene.view)
+            });
+        let name = path.display().to_string();
+        asked.saved = Some(path);
+        let ran = check_and_run(
+            cli,
+            &language.registry,
+            &name,
+            script,
+            &scene,
+            &args.model,
+            mode,
+        )?;
+        asked.run = Some(ran);
+    }
+    let ok = asked.run.as_ref().is_none_or(|ran| ran.ok);
+    if cli.json {
+        println!("{}", serde_json::to_string(&asked)?);
+    } else if let Some(ran) = &asked.run {
+        render_run(ran);
+    }
+    Ok(crate::load::exit_code(ok))
 }
 
 /// Where a request went, and why, for people.
@@ -509,58 +563,18 @@ pub(crate) fn route_text(scripted: &Scripted) -> String {
     let set = scripted.set.join(", ");
     match &scripted.route {
         Route::Skill { step } => format!("skill `{}` (prediction set {{{set}}})", step.action),
-        Route::Planner { why } => match why {
-            Deferral::Router { detail, .. } => match detail {
-                Some(detail) => format!("planner (prediction set {{{set}}}; {detail})"),
-                None => format!("planner (prediction set {{{set}}})"),
-            },
-            Deferral::MissingArgument { skill, slot } => {
-                format!("skill `{skill}`, but the request names no {slot}: asking the planner")
-            }
-            Deferral::AmbiguousArgument { skill, slot, named } => format!(
-                "skill `{skill}`, but its {slot} is ambiguous ({}): asking the planner",
-                named.join(" or ")
-            ),
-            Deferral::Invalid { skill, detail } | Deferral::Unmet { skill, detail } => {
-                format!("skill `{skill}`, but {detail}: asking the planner")
-            }
+        Route::Planner {
+            why: why @ Deferral::Router { detail, .. },
+        } => match detail {
+            Some(_) => format!("planner (prediction set {{{set}}}; {why})"),
+            None => format!("planner (prediction set {{{set}}})"),
         },
+        Route::Planner { why } => format!("{why}: asking the planner"),
     }
-}
-
-fn save_and_run(
-    cli: &Cli,
-    args: &AskArgs,
-    loaded: &Loaded,
-    scene: &SceneFile,
-    script: &str,
-) -> anyhow::Result<ExitCode> {
-    let path = save(&args.scripts, &args.request, script)?;
-    if !cli.json {
-        print!("{script}");
-        println!("saved {}", path.display());
-    }
-    check_and_run(
-        cli,
-        loaded,
-        &path.display().to_string(),
-        script,
-        scene,
-        &args.model,
-        args.scene
-            .robot
-            .as_deref()
-            .map_or(RunMode::DryRun, |robot| {
-                RunMode::Robot(robot, &args.scene.view)
-            }),
-    )
 }
 
 pub fn eval_planner(cli: &Cli, args: &EvalPlannerArgs) -> anyhow::Result<ExitCode> {
-    let loaded = load(cli)?;
-    if !cli.json {
-        print_errors(&loaded);
-    }
+    let loaded = load_reporting(cli)?;
     let base = load_scene(&args.scene)?;
     let mut cases = drom_eval::read_cases(&args.data, &base)?;
     if let Some(limit) = args.limit {
@@ -572,7 +586,7 @@ pub fn eval_planner(cli: &Cli, args: &EvalPlannerArgs) -> anyhow::Result<ExitCod
         &loaded.skills.skills,
         &drom_language::ConformalOptions::default(),
     )?;
-    let bar = progress_bar(cli, cases.len());
+    let bar = progress_bar(cli, cases.len(), "requests");
     let report = drom_eval::planner::planner(&planner, &guide, &loaded, &cases, &mut |record| {
         if cli.json {
             println!("{}", serde_json::to_string(record).unwrap_or_default());
@@ -580,19 +594,8 @@ pub fn eval_planner(cli: &Cli, args: &EvalPlannerArgs) -> anyhow::Result<ExitCod
         bar.inc(1);
     })?;
     bar.finish_and_clear();
-    let invalid_rate = report.invalid_outputs as f64 / report.model_outputs.max(1) as f64;
     if cli.json {
-        let summary = json!({
-            "planner": report.planner,
-            "lines": report.lines,
-            "per_task": report.per_task.iter().map(|(k, t)| (k.clone(), json!({"n": t.n, "accuracy": t.percent() / 100.0}))).collect::<serde_json::Map<_, _>>(),
-            "overall_accuracy": report.overall.percent() / 100.0,
-            "model_outputs": report.model_outputs,
-            "invalid_output_rate": invalid_rate,
-            "retries": report.retries,
-            "latency_ms": {"median": report.median_ms, "p90": report.p90_ms},
-        });
-        println!("{summary}");
+        println!("{}", serde_json::to_string(&report.summary())?);
         return Ok(ExitCode::SUCCESS);
     }
     println!("planner: {}", report.planner);
@@ -615,7 +618,7 @@ pub fn eval_planner(cli: &Cli, args: &EvalPlannerArgs) -> anyhow::Result<ExitCod
         "invalid outputs: {} of {} ({:.1}%); plans re-asked after a failed check: {}",
         report.invalid_outputs,
         report.model_outputs,
-        100.0 * invalid_rate,
+        100.0 * report.invalid_output_rate(),
         report.retries
     );
     println!(
@@ -635,7 +638,7 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
     let planner = LazyPlanner::new(args.llm.options());
     let pipeline = language.pipeline(&planner);
     let world = language.registry.world(&scene);
-    let bar = progress_bar(cli, lines.len());
+    let bar = progress_bar(cli, lines.len(), "requests");
     let report = drom_eval::system(
         &pipeline,
         &world,
@@ -682,15 +685,6 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
     Ok(ExitCode::SUCCESS)
 }
 
-/// A progress bar on stderr; hidden with `--json`, whose lines go to stdout.
-fn progress_bar(cli: &Cli, n: usize) -> indicatif::ProgressBar {
-    if cli.json {
-        indicatif::ProgressBar::hidden()
-    } else {
-        indicatif::ProgressBar::new(n as u64)
-    }
-}
-
 #[derive(clap::Args)]
 pub struct EvalTasksArgs {
     /// JSONL in the planner-eval format (text, scene cubes, valid plans, task); lines
@@ -700,7 +694,8 @@ pub struct EvalTasksArgs {
     /// The scene each line's cubes come from; the cubes are then placed at random.
     #[arg(long, default_value = "scenes/table.yaml")]
     scene: PathBuf,
-    /// Task kinds to run (default: the paper's stack, hide, clean_up).
+    /// Task kinds to run (default: every line with a goal; in the bundled set the paper's
+    /// stack, hide and clean_up).
     #[arg(long = "task")]
     tasks: Vec<String>,
     /// The simulated robot.
@@ -729,22 +724,18 @@ pub struct EvalTasksArgs {
 /// the world it leaves (see [`drom_eval::tasks`]).
 pub fn eval_tasks(cli: &Cli, args: &EvalTasksArgs) -> anyhow::Result<ExitCode> {
     let base = load_scene(&args.scene)?;
-    let kinds: Vec<String> = if args.tasks.is_empty() {
-        ["stack", "hide", "clean_up"].map(String::from).to_vec()
-    } else {
-        args.tasks.clone()
-    };
-    let mut cases: Vec<drom_eval::TaskCase> = drom_eval::read_cases(&args.data, &base)?
-        .into_iter()
-        .filter(|case| kinds.contains(&case.task))
-        .collect();
+    let mut cases = drom_eval::select(drom_eval::read_cases(&args.data, &base)?, &args.tasks);
     if let Some(limit) = args.limit {
         cases.truncate(limit);
     }
     if cases.is_empty() {
         bail!(
-            "no lines of kinds {} in {}",
-            kinds.join(", "),
+            "no lines {} in {}",
+            if args.tasks.is_empty() {
+                "with a goal".to_string()
+            } else {
+                format!("of kinds {}", args.tasks.join(", "))
+            },
             args.data.display()
         );
     }
@@ -766,7 +757,7 @@ pub fn eval_tasks(cli: &Cli, args: &EvalTasksArgs) -> anyhow::Result<ExitCode> {
         robot: args.robot.clone(),
         settle_s: 1.0,
     };
-    let bar = progress_bar(cli, cases.len());
+    let bar = progress_bar(cli, cases.len(), "requests");
     let report = drom_eval::tasks(&pipeline, robot, source, &cases, &options, &mut |record| {
         if cli.json {
             println!("{}", serde_json::to_string(record).unwrap_or_default());

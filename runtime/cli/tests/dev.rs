@@ -177,91 +177,41 @@ fn write_wave_skill(skills: &Path) -> PathBuf {
     folder
 }
 
+/// What a session does is tested in-process (`runtime/session/tests/session.rs`); this
+/// test drives the binary: the watcher, the debounce and the JSON lines.
 #[test]
-fn a_session_reloads_skills_and_scripts_without_a_restart() {
+fn a_session_watches_its_folders_and_answers_in_json_lines() {
     let dir = tempfile::tempdir().unwrap();
     let skills = dir.path().join("skills");
-    for id in [
-        "pick_cube",
-        "stack_cube",
-        "grab_handle",
-        "open_drawer",
-        "close_drawer",
-        "place_in_drawer",
-    ] {
+    for id in ["pick_cube", "grab_handle", "open_drawer"] {
         copy_dir(&root().join("skills").join(id), &skills.join(id));
     }
     let scripts = dir.path().join("scripts");
     std::fs::create_dir_all(&scripts).unwrap();
     let mut session = Session::start(&dir.path().join("home"), &skills, &scripts);
     let ready = session.next(Duration::from_secs(120), "ready", |v| v["event"] == "ready");
-    assert_eq!(ready["skills"], 6, "{ready}");
-
-    // Routed to the skill or planned (the six skills' thresholds decide): one pick either way.
-    let before = session.ask("pick up the red cube");
-    assert_eq!(before["ok"], true, "{before}");
+    assert_eq!(ready["skills"], 3, "{ready}");
+    assert_eq!(ready["watching"].as_array().unwrap().len(), 3, "{ready}");
+    let listed = session.ask(":skills");
+    assert_eq!(
+        skill_ids(&listed),
+        ["grab_handle", "open_drawer", "pick_cube"],
+        "{listed}"
+    );
+    // Routed to the skill or planned (the three skills' thresholds decide): one pick either way.
+    let answer = session.ask("pick up the red cube");
     assert!(
-        before["script"]
+        answer["route"] == "skill" || answer["route"] == "planner",
+        "{answer}"
+    );
+    assert!(
+        answer["script"]
             .as_str()
             .unwrap()
             .contains("pick_cube(\"red\");"),
-        "{before}"
+        "{answer}"
     );
-
-    // A new folder becomes routable and plannable.
-    let folder = write_wave_skill(&skills);
-    let event = session.reload();
-    assert_eq!(event["added"], serde_json::json!(["wave_hello"]), "{event}");
-    assert!(
-        event["augmented"]
-            .as_array()
-            .unwrap()
-            .contains(&"wave_hello".into()),
-        "{event}"
-    );
-    assert_eq!(event["version"], 2);
-    let listed = session.ask(":skills");
-    let wave = listed["skills"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .find(|s| s["id"] == "wave_hello")
-        .unwrap_or_else(|| panic!("{listed}"))
-        .clone();
-    assert_eq!(
-        (&wave["routable"], &wave["plannable"]),
-        (&true.into(), &true.into())
-    );
-    let routed = session.ask("please wave hello to our visitor");
-    assert_eq!(routed["skill"], "wave_hello", "{routed}");
-    assert!(
-        routed["script"].as_str().unwrap().contains("wave_hello()"),
-        "{routed}"
-    );
-
-    // A broken skill.yaml is reported with its file; the last good version keeps serving.
-    let yaml_path = folder.join("skill.yaml");
-    let good = std::fs::read_to_string(&yaml_path).unwrap();
-    std::fs::write(
-        &yaml_path,
-        good.replace("robot: panda", "robot: panda\nspeed: fast"),
-    )
-    .unwrap();
-    let event = session.reload();
-    let errors = event["errors"].to_string();
-    assert!(
-        errors.contains("skill.yaml") && errors.contains("speed"),
-        "{event}"
-    );
-    assert!(event["kept"].get("wave_hello").is_some(), "{event}");
-    let still = session.ask("please wave hello to our visitor");
-    assert_eq!(still["skill"], "wave_hello", "{still}");
-
-    // Fixed: it reloads without a restart.
-    std::fs::write(&yaml_path, &good).unwrap();
-    let event = session.reload();
-    assert!(event["errors"].as_array().unwrap().is_empty(), "{event}");
-    assert!(event["kept"].as_object().unwrap().is_empty(), "{event}");
+    assert_eq!(answer["ok"], true, "{answer}");
 
     // Ten saves within 100 ms are one rebuild.
     let utterances = skills.join("pick_cube/utterances.txt");
@@ -283,40 +233,20 @@ fn a_session_reloads_skills_and_scripts_without_a_restart() {
         "a second rebuild after one burst: {later:?}"
     );
 
-    // A removed folder leaves routing and planning.
-    std::fs::remove_dir_all(&folder).unwrap();
-    let event = session.reload();
-    assert_eq!(
-        event["removed"],
-        serde_json::json!(["wave_hello"]),
-        "{event}"
-    );
-    let listed = session.ask(":skills");
-    assert!(
-        !skill_ids(&listed).contains(&"wave_hello".to_string()),
-        "{listed}"
-    );
-    let after = session.ask("please wave hello to our visitor");
-    assert_ne!(after["skill"], "wave_hello", "{after}");
-
-    // A script edited on disk is checked and rerun.
-    let script = scripts.join("tidy.rhai");
-    std::fs::write(&script, "grab_handle();\nopen_drawer();\n").unwrap();
+    // A script saved into the scripts folder is checked and rerun.
+    std::fs::write(
+        scripts.join("tidy.rhai"),
+        "grab_handle();\nopen_drawer();\n",
+    )
+    .unwrap();
     let event = session.next(Duration::from_secs(30), "a script event", |v| {
         v["event"] == "script"
     });
     assert_eq!(event["ok"], true, "{event}");
     assert_eq!(event["calls"].as_array().unwrap().len(), 2, "{event}");
-    std::fs::write(&script, "grab_handle();\nwave_hello();\n").unwrap();
-    let event = session.next(Duration::from_secs(30), "a script event", |v| {
-        v["event"] == "script"
-    });
-    assert_eq!(event["ok"], false, "{event}");
-    assert!(
-        event["error"].as_str().unwrap().contains("wave_hello"),
-        "{event}"
-    );
-    assert_eq!(event["lines"], serde_json::json!([2]), "{event}");
+    let failed = session.ask(":run no/such/script.rhai");
+    assert_eq!(failed["command"], "run", "{failed}");
+    assert_eq!(failed["ok"], false, "{failed}");
 }
 
 #[test]

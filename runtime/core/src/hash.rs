@@ -9,8 +9,19 @@ use crate::Error;
 /// The hex SHA-256 of a folder's content: every file below it (names and bytes), in
 /// sorted order, skipping hidden files and editor back-ups, which do not change a skill.
 pub fn hash_dir(dir: &Path) -> Result<String, Error> {
+    hash_dir_except(dir, &[])
+}
+
+/// [`hash_dir`] without the files directly in `dir` named in `skipped`.
+pub fn hash_dir_except(dir: &Path, skipped: &[&str]) -> Result<String, Error> {
     let mut files = Vec::new();
     collect_files(dir, &mut files)?;
+    files.retain(|f| {
+        f.parent() != Some(dir)
+            || !f
+                .file_name()
+                .is_some_and(|name| skipped.iter().any(|s| name == *s))
+    });
     files.sort();
     let mut hasher = Sha256::new();
     for file in &files {
@@ -64,5 +75,20 @@ mod tests {
         assert_eq!(hash_dir(dir.path()).unwrap(), first);
         std::fs::write(dir.path().join("a.txt"), "two").unwrap();
         assert_ne!(hash_dir(dir.path()).unwrap(), first);
+    }
+
+    #[test]
+    fn a_skipped_file_changes_nothing_but_one_of_its_name_below_does() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(dir.path().join("skill.yaml"), "id: x").unwrap();
+        std::fs::create_dir(dir.path().join("demos")).unwrap();
+        std::fs::write(dir.path().join("demos/notes.txt"), "a").unwrap();
+        let skip = ["notes.txt"];
+        let first = hash_dir_except(dir.path(), &skip).unwrap();
+        std::fs::write(dir.path().join("notes.txt"), "words").unwrap();
+        assert_eq!(hash_dir_except(dir.path(), &skip).unwrap(), first);
+        assert_ne!(hash_dir(dir.path()).unwrap(), first);
+        std::fs::write(dir.path().join("demos/notes.txt"), "b").unwrap();
+        assert_ne!(hash_dir_except(dir.path(), &skip).unwrap(), first);
     }
 }

@@ -186,7 +186,7 @@ fn build_one(
     let key = hash_bytes(
         format!(
             "v{GENERATOR_VERSION}|{}|{:?}|{:?}|{}|{}{replay_key}",
-            skill.content_hash, w.min, w.max, options.seed, options.horizon
+            skill.motion_hash, w.min, w.max, options.seed, options.horizon
         )
         .as_bytes(),
     );
@@ -319,7 +319,7 @@ fn entry_manifest(
         skill: skill.spec.id.0.clone(),
         robot: robot.to_string(),
         key: key.to_string(),
-        folder_hash: skill.content_hash.clone(),
+        folder_hash: skill.motion_hash.clone(),
         seed: options.seed,
         horizon: options.horizon,
         generator_version: GENERATOR_VERSION,

@@ -17,7 +17,7 @@ pub struct EntryManifest {
     pub robot: String,
     /// The cache key (hash of every input).
     pub key: String,
-    /// SHA-256 of the skill folder's content.
+    /// The skill's motion hash: its folder without the wording files (`Skill::motion_hash`).
     pub folder_hash: String,
     /// Augmentation seed.
     pub seed: u64,

@@ -11,8 +11,8 @@ use drom_diffusion::checkpoint::{CHECKPOINT_FORMAT, CheckpointManifest};
 use drom_diffusion::model::{OBJECT_FEATURES, timestep_embedding};
 use drom_diffusion::normalize::Normalizer;
 use drom_diffusion::{
-    Conditioning, Config, DiffusionModel, NoiseSchedule, SkillConditioning, SkillMeta, StopReason,
-    TemporalUnet, TrainBatch, TrainingSet, loss_and_gradients,
+    Conditioning, Config, DiffusionModel, NoiseSchedule, SampleRequest, SkillConditioning,
+    SkillMeta, StopReason, TemporalUnet, TrainBatch, TrainingSet, loss_and_gradients,
 };
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -91,6 +91,7 @@ fn bench(c: &mut Criterion) {
         best_loss: 0.0,
         elapsed_s: 0.0,
         served_by: Vec::new(),
+        weights_sha256: None,
     };
     let sampler = DiffusionModel::new(model.clone(), manifest, device.clone());
     let embedding = vec![0.05f32; m.language_dim];
@@ -102,7 +103,14 @@ fn bench(c: &mut Criterion) {
     group.bench_function("sample_10x25_ddim", |b| {
         b.iter(|| {
             sampler
-                .sample("pick_cube", &embedding, &objects, &start, BATCH_SAMPLE, 1)
+                .sample(&SampleRequest {
+                    skill: "pick_cube",
+                    embedding: &embedding,
+                    objects: &objects,
+                    start: &start,
+                    n: BATCH_SAMPLE,
+                    seed: 1,
+                })
                 .unwrap()
         })
     });

@@ -50,7 +50,12 @@ pub fn save(
     manifest: &CheckpointManifest,
 ) -> Result<(), DiffusionError> {
     std::fs::create_dir_all(dir).map_err(|e| DiffusionError::io(dir, e))?;
-    write(dir.join(WEIGHTS), &weights_bytes(dir, model)?)?;
+    let weights = weights_bytes(dir, model)?;
+    let manifest = &CheckpointManifest {
+        weights_sha256: Some(drom_core::hash::hash_bytes(&weights)),
+        ..manifest.clone()
+    };
+    write(dir.join(WEIGHTS), &weights)?;
     let training_path = dir.join(TRAINING_WEIGHTS);
     match training {
         Some(raw) => write(training_path, &weights_bytes(dir, raw)?)?,
@@ -201,6 +206,17 @@ fn load_weights(
     manifest.config.validate()?;
     let path = dir.join(file);
     let mut bytes = std::fs::read(&path).map_err(|e| DiffusionError::io(&path, e))?;
+    if file == WEIGHTS
+        && let Some(expected) = &manifest.weights_sha256
+        && drom_core::hash::hash_bytes(&bytes) != *expected
+    {
+        return Err(checkpoint_error(
+            &path,
+            format!(
+                "its SHA-256 is not the {expected} its manifest.json records: the file is damaged or not this checkpoint's"
+            ),
+        ));
+    }
     if manifest.format == FORMAT_BURN_CONVOLUTIONS {
         bytes = convolutions_from_format_1(&bytes).map_err(|e| checkpoint_error(&path, e))?;
     }

@@ -20,7 +20,7 @@ pub struct SkillConditioning {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SkillMeta {
     pub id: String,
-    /// Content hash of the skill folder the data came from.
+    /// Motion hash of the skill folder the data came from (its wording files left out).
     pub folder_hash: String,
     /// Object slots the skill uses, in context order.
     pub objects: Vec<String>,

@@ -29,7 +29,7 @@ pub use data::{SkillConditioning, SkillMeta, SkillSource, TrainingSet};
 pub use error::DiffusionError;
 pub use model::{Conditioning, TemporalUnet};
 pub use rank::{Candidate, RankLimits, Ranked, Rejection, rank};
-pub use sample::{DiffusionModel, SampleOptions};
+pub use sample::{DiffusionModel, SampleOptions, SampleRequest};
 pub use schedule::NoiseSchedule;
 pub use train::{
     EpochRecord, Keep, StopReason, TrainBatch, TrainObserver, TrainOptions, TrainOutcome,

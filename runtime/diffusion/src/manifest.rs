@@ -36,6 +36,11 @@ pub struct CheckpointManifest {
     /// when one network serves every skill.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub served_by: Vec<ServedBy>,
+    /// SHA-256 of `model.safetensors`, written by `save` and checked on load, so a
+    /// corrupt or swapped weights file is refused instead of sampled. Absent in older
+    /// checkpoints, which load unchecked.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights_sha256: Option<String>,
 }
 
 /// A network under a checkpoint that serves some of its skills.

@@ -29,6 +29,23 @@ pub struct DiffusionModel {
     served: Vec<(DiffusionModel, Vec<String>)>,
 }
 
+/// One skill's candidates in one situation: what [`DiffusionModel::sample`] draws.
+#[derive(Debug, Clone, Copy)]
+pub struct SampleRequest<'a> {
+    /// The skill.
+    pub skill: &'a str,
+    /// The language embedding it is conditioned on.
+    pub embedding: &'a [f32],
+    /// One pose per object the skill acts on, in its slot order.
+    pub objects: &'a [ObjectPose],
+    /// Where every candidate starts, exactly.
+    pub start: &'a Waypoint,
+    /// Candidates.
+    pub n: usize,
+    /// Noise seed: same seed, same candidates.
+    pub seed: u64,
+}
+
 /// How to sample, beyond what the checkpoint fixes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SampleOptions {
@@ -110,38 +127,27 @@ impl DiffusionModel {
     /// the checkpoint's DDIM steps at temperature 1. Same seed, same candidates.
     pub fn sample(
         &self,
-        skill: &str,
-        embedding: &[f32],
-        objects: &[ObjectPose],
-        start: &Waypoint,
-        n: usize,
-        seed: u64,
+        request: &SampleRequest<'_>,
     ) -> Result<Vec<Vec<Waypoint>>, DiffusionError> {
-        self.sample_with(
+        self.sample_with(request, &SampleOptions::default())
+    }
+
+    /// [`sample`](Self::sample) with explicit DDIM steps and temperature.
+    pub fn sample_with(
+        &self,
+        request: &SampleRequest<'_>,
+        options: &SampleOptions,
+    ) -> Result<Vec<Vec<Waypoint>>, DiffusionError> {
+        let SampleRequest {
             skill,
             embedding,
             objects,
             start,
             n,
             seed,
-            &SampleOptions::default(),
-        )
-    }
-
-    /// [`sample`](Self::sample) with explicit DDIM steps and temperature.
-    #[allow(clippy::too_many_arguments)]
-    pub fn sample_with(
-        &self,
-        skill: &str,
-        embedding: &[f32],
-        objects: &[ObjectPose],
-        start: &Waypoint,
-        n: usize,
-        seed: u64,
-        options: &SampleOptions,
-    ) -> Result<Vec<Vec<Waypoint>>, DiffusionError> {
+        } = *request;
         if let Some(network) = self.serving(skill) {
-            return network.sample_with(skill, embedding, objects, start, n, seed, options);
+            return network.sample_with(request, options);
         }
         let ddim_steps = options
             .ddim_steps

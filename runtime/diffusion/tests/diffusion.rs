@@ -11,8 +11,8 @@ use drom_diffusion::normalize::Normalizer;
 use drom_diffusion::train::Quiet;
 use drom_diffusion::{
     Conditioning, Config, DiffusionError, DiffusionModel, Keep, LrSchedule, NoiseSchedule,
-    RankLimits, Rejection, ScheduleKind, SkillConditioning, SkillSource, TemporalUnet,
-    TrainOptions, TrainingSet, rank, train,
+    RankLimits, Rejection, SampleRequest, ScheduleKind, SkillConditioning, SkillSource,
+    TemporalUnet, TrainOptions, TrainingSet, rank, train,
 };
 
 const H: usize = 16;
@@ -127,6 +127,7 @@ fn manifest_for(set: &TrainingSet, config: &Config) -> CheckpointManifest {
         best_loss: 0.0,
         elapsed_s: 0.0,
         served_by: Vec::new(),
+        weights_sha256: None,
     }
 }
 
@@ -236,7 +237,14 @@ fn training_overfits_four_trajectories() {
         yaw_rad: 0.0,
     }];
     for candidate in model
-        .sample("reach", &embedding(1), &objects, &start(), 4, 3)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(1),
+            objects: &objects,
+            start: &start(),
+            n: 4,
+            seed: 3,
+        })
         .unwrap()
     {
         let goal = candidate.last().unwrap().0;
@@ -258,13 +266,34 @@ fn ddim_with_the_same_seed_gives_the_same_trajectories() {
         yaw_rad: 0.2,
     }];
     let a = model
-        .sample("reach", &embedding(1), &objects, &start(), 3, 7)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(1),
+            objects: &objects,
+            start: &start(),
+            n: 3,
+            seed: 7,
+        })
         .unwrap();
     let b = model
-        .sample("reach", &embedding(1), &objects, &start(), 3, 7)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(1),
+            objects: &objects,
+            start: &start(),
+            n: 3,
+            seed: 7,
+        })
         .unwrap();
     let c = model
-        .sample("reach", &embedding(1), &objects, &start(), 3, 8)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(1),
+            objects: &objects,
+            start: &start(),
+            n: 3,
+            seed: 8,
+        })
         .unwrap();
     assert_eq!(a, b);
     assert_ne!(a, c);
@@ -284,10 +313,27 @@ fn temperature_scales_the_starting_noise() {
             ddim_steps: None,
             temperature,
         };
-        model.sample_with("reach", &embedding(1), &objects, &start(), 3, 7, &options)
+        model.sample_with(
+            &SampleRequest {
+                skill: "reach",
+                embedding: &embedding(1),
+                objects: &objects,
+                start: &start(),
+                n: 3,
+                seed: 7,
+            },
+            &options,
+        )
     };
     let plain = model
-        .sample("reach", &embedding(1), &objects, &start(), 3, 7)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(1),
+            objects: &objects,
+            start: &start(),
+            n: 3,
+            seed: 7,
+        })
         .unwrap();
     assert_eq!(with(1.0).unwrap(), plain, "temperature 1 is plain sampling");
     let cold = with(0.0).unwrap();
@@ -311,7 +357,14 @@ fn inpainting_keeps_the_first_waypoint() {
     }];
     let start = Waypoint([0.35, -0.05, 0.42, 0.9238795, 0.0, 0.3826834, 0.0, -1.0]);
     for candidate in model
-        .sample("reach", &embedding(1), &objects, &start, 4, 1)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(1),
+            objects: &objects,
+            start: &start,
+            n: 4,
+            seed: 1,
+        })
         .unwrap()
     {
         for (got, want) in candidate[0].0.iter().zip(start.0) {
@@ -339,10 +392,24 @@ fn a_start_of_either_quaternion_sign_gives_the_same_candidates() {
     let mut flipped = start;
     flipped.0[3..7].iter_mut().for_each(|v| *v = -*v);
     let a = model
-        .sample("reach", &embedding(1), &objects, &start, 3, 7)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(1),
+            objects: &objects,
+            start: &start,
+            n: 3,
+            seed: 7,
+        })
         .unwrap();
     let b = model
-        .sample("reach", &embedding(1), &objects, &flipped, 3, 7)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(1),
+            objects: &objects,
+            start: &flipped,
+            n: 3,
+            seed: 7,
+        })
         .unwrap();
     assert_eq!(a, b);
 }
@@ -355,16 +422,37 @@ fn sampling_rejects_bad_requests() {
         yaw_rad: 0.0,
     }];
     let err = model
-        .sample("hover", &embedding(1), &one, &start(), 2, 0)
+        .sample(&SampleRequest {
+            skill: "hover",
+            embedding: &embedding(1),
+            objects: &one,
+            start: &start(),
+            n: 2,
+            seed: 0,
+        })
         .unwrap_err();
     assert!(err.to_string().contains("acts on 2 object(s)"), "{err}");
     let err = model
-        .sample("fly", &embedding(1), &one, &start(), 2, 0)
+        .sample(&SampleRequest {
+            skill: "fly",
+            embedding: &embedding(1),
+            objects: &one,
+            start: &start(),
+            n: 2,
+            seed: 0,
+        })
         .unwrap_err();
     assert!(matches!(err, DiffusionError::UnknownSkill { .. }), "{err}");
     assert!(err.to_string().contains("reach, hover"));
     let err = model
-        .sample("reach", &[0.0; 3], &one, &start(), 2, 0)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &[0.0; 3],
+            objects: &one,
+            start: &start(),
+            n: 2,
+            seed: 0,
+        })
         .unwrap_err();
     assert!(err.to_string().contains("expects 16"), "{err}");
 }
@@ -395,7 +483,14 @@ fn a_weight_average_is_sampled_and_resume_continues_the_raw_weights() {
     }];
     let samples = |model: TemporalUnet| {
         DiffusionModel::new(model, manifest.clone(), device())
-            .sample("reach", &embedding(2), &objects, &start(), 2, 3)
+            .sample(&SampleRequest {
+                skill: "reach",
+                embedding: &embedding(2),
+                objects: &objects,
+                start: &start(),
+                n: 2,
+                seed: 3,
+            })
             .unwrap()
     };
     assert_ne!(samples(outcome.model.clone()), samples(raw.clone()));
@@ -462,7 +557,35 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     )
     .unwrap();
     let (loaded, loaded_manifest) = checkpoint::load(dir.path(), &device()).unwrap();
-    assert_eq!(loaded_manifest, manifest);
+    let weights = std::fs::read(dir.path().join("model.safetensors")).unwrap();
+    assert_eq!(
+        loaded_manifest.weights_sha256.as_deref(),
+        Some(drom_core::hash::hash_bytes(&weights).as_str())
+    );
+    assert_eq!(
+        CheckpointManifest {
+            weights_sha256: None,
+            ..loaded_manifest.clone()
+        },
+        manifest
+    );
+    // One flipped byte and the weights are refused, naming the file.
+    let mut damaged = weights.clone();
+    let last = damaged.len() - 1;
+    damaged[last] ^= 1;
+    let damaged_dir = tempfile::tempdir().unwrap();
+    for file in ["manifest.json", "loss.csv", "optimizer.bin"] {
+        std::fs::copy(dir.path().join(file), damaged_dir.path().join(file)).unwrap();
+    }
+    std::fs::write(damaged_dir.path().join("model.safetensors"), &damaged).unwrap();
+    let err = checkpoint::load(damaged_dir.path(), &device())
+        .err()
+        .unwrap()
+        .to_string();
+    assert!(
+        err.contains("model.safetensors") && err.contains("SHA-256"),
+        "{err}"
+    );
     let objects = [ObjectPose {
         position: [0.5, 0.1, 0.02],
         yaw_rad: 0.0,
@@ -470,10 +593,24 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     let original = DiffusionModel::new(outcome.model, manifest.clone(), device());
     let reloaded = DiffusionModel::new(loaded, loaded_manifest, device());
     let a = original
-        .sample("reach", &embedding(2), &objects, &start(), 2, 3)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(2),
+            objects: &objects,
+            start: &start(),
+            n: 2,
+            seed: 3,
+        })
         .unwrap();
     let b = reloaded
-        .sample("reach", &embedding(2), &objects, &start(), 2, 3)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(2),
+            objects: &objects,
+            start: &start(),
+            n: 2,
+            seed: 3,
+        })
         .unwrap();
     assert_eq!(a, b);
 
@@ -517,7 +654,14 @@ fn checkpoint_round_trip_gives_identical_outputs() {
     assert_eq!(tuned.history.len(), 1);
     let tuned = DiffusionModel::new(tuned.model, manifest.clone(), device());
     let c = tuned
-        .sample("reach", &embedding(2), &objects, &start(), 2, 3)
+        .sample(&SampleRequest {
+            skill: "reach",
+            embedding: &embedding(2),
+            objects: &objects,
+            start: &start(),
+            n: 2,
+            seed: 3,
+        })
         .unwrap();
     assert_eq!(a, c);
 }
@@ -591,6 +735,8 @@ fn make_format_1(dir: &std::path::Path, kernel: usize) {
     let mut manifest: serde_json::Value =
         serde_json::from_slice(&std::fs::read(&manifest_path).unwrap()).unwrap();
     manifest["format"] = serde_json::json!(1);
+    // Format-1 checkpoints predate the weights' hash.
+    manifest.as_object_mut().unwrap().remove("weights_sha256");
     std::fs::write(&manifest_path, serde_json::to_vec(&manifest).unwrap()).unwrap();
 }
 
@@ -980,10 +1126,24 @@ fn reach_and_hover(model: &DiffusionModel) -> (Vec<Vec<Waypoint>>, Vec<Vec<Waypo
     };
     (
         model
-            .sample("reach", &embedding(2), &[cube], &start(), 2, 5)
+            .sample(&SampleRequest {
+                skill: "reach",
+                embedding: &embedding(2),
+                objects: &[cube],
+                start: &start(),
+                n: 2,
+                seed: 5,
+            })
             .unwrap(),
         model
-            .sample("hover", &embedding(4), &[cube, target], &start(), 2, 5)
+            .sample(&SampleRequest {
+                skill: "hover",
+                embedding: &embedding(4),
+                objects: &[cube, target],
+                start: &start(),
+                n: 2,
+                seed: 5,
+            })
             .unwrap(),
     )
 }

@@ -4,9 +4,8 @@
 
 use drom_core::skill::Skill;
 use drom_diffusion::eval::{CaseResult, SkillReport, evaluate_case, summarize};
-use drom_diffusion::{DiffusionModel, RankLimits, SampleOptions, rank};
-use drom_language::Encoder;
-use drom_session::{Registry, SessionError};
+use drom_diffusion::{RankLimits, SampleOptions, SampleRequest, rank};
+use drom_session::{Served, SessionError};
 
 use crate::EvalError;
 
@@ -59,14 +58,18 @@ pub fn widened(skill: &Skill, factor: f64) -> Skill {
 /// Every skill of `skills` in every workspace: one report per skill and workspace, in
 /// order; `progress` hears of each case done with what is being evaluated.
 pub fn kinematic(
-    model: &DiffusionModel,
-    encoder: &Encoder,
-    registry: &Registry,
+    served: &Served,
     skills: &[&Skill],
     workspaces: &[(&'static str, f64)],
     options: &KinematicOptions,
     progress: &mut dyn FnMut(&str),
 ) -> Result<Vec<(String, Vec<SkillReport>)>, EvalError> {
+    let Served {
+        registry,
+        model,
+        encoder,
+        ..
+    } = served;
     let descriptions: Vec<&str> = skills.iter().map(|s| s.spec.description.as_str()).collect();
     let embeddings = encoder
         .encode_all(&descriptions, 32)
@@ -106,12 +109,14 @@ pub fn kinematic(
             {
                 let candidates = model
                     .sample_with(
-                        &skill.spec.id.0,
-                        embedding,
-                        objects,
-                        trajectory.first(),
-                        options.n,
-                        options.seed.wrapping_add(i as u64),
+                        &SampleRequest {
+                            skill: &skill.spec.id.0,
+                            embedding,
+                            objects,
+                            start: trajectory.first(),
+                            n: options.n,
+                            seed: options.seed.wrapping_add(i as u64),
+                        },
                         &sample,
                     )
                     .map_err(SessionError::from)?;

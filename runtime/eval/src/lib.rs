@@ -34,4 +34,6 @@ pub use goal::{Goal, GoalVerdict, judge};
 pub use labelled::{Gold, Labelled, LabelledError};
 pub use stats::{Tally, matches_gold, percentile};
 pub use system::{SystemOptions, SystemRecord, SystemReport, system};
-pub use tasks::{TaskCase, TaskRecord, TaskTally, TasksOptions, TasksReport, read_cases, tasks};
+pub use tasks::{
+    TaskCase, TaskRecord, TaskTally, TasksOptions, TasksReport, read_cases, select, tasks,
+};

@@ -54,6 +54,79 @@ pub struct PlannerReport {
     pub records: Vec<PlannerRecord>,
 }
 
+/// A task kind's accuracy in a [`PlannerSummary`].
+#[derive(Debug, Clone, Serialize)]
+pub struct TaskAccuracy {
+    /// Lines.
+    pub n: usize,
+    /// Share right, in [0, 1].
+    pub accuracy: f64,
+}
+
+/// Latency percentiles per request, milliseconds.
+#[derive(Debug, Clone, Serialize)]
+pub struct Latency {
+    /// Median.
+    pub median: f64,
+    /// 90th percentile.
+    pub p90: f64,
+}
+
+/// A [`PlannerReport`] without its records, as `drom eval planner --json` ends.
+#[derive(Debug, Clone, Serialize)]
+pub struct PlannerSummary {
+    /// The backend.
+    pub planner: String,
+    /// Lines run.
+    pub lines: usize,
+    /// Accuracy per task kind.
+    pub per_task: BTreeMap<String, TaskAccuracy>,
+    /// Over every line, in [0, 1].
+    pub overall_accuracy: f64,
+    /// Raw model outputs, retries included.
+    pub model_outputs: usize,
+    /// Share of outputs that were not a valid plan or refusal, in [0, 1].
+    pub invalid_output_rate: f64,
+    /// Plans asked again after a failed check.
+    pub retries: usize,
+    /// Latency per request.
+    pub latency_ms: Latency,
+}
+
+impl PlannerReport {
+    /// Share of model outputs that were not a valid plan or refusal, in [0, 1].
+    pub fn invalid_output_rate(&self) -> f64 {
+        self.invalid_outputs as f64 / self.model_outputs.max(1) as f64
+    }
+
+    /// The figures without the records.
+    pub fn summary(&self) -> PlannerSummary {
+        PlannerSummary {
+            planner: self.planner.clone(),
+            lines: self.lines,
+            per_task: self
+                .per_task
+                .iter()
+                .map(|(kind, t)| {
+                    let accuracy = TaskAccuracy {
+                        n: t.n,
+                        accuracy: t.percent() / 100.0,
+                    };
+                    (kind.clone(), accuracy)
+                })
+                .collect(),
+            overall_accuracy: self.overall.percent() / 100.0,
+            model_outputs: self.model_outputs,
+            invalid_output_rate: self.invalid_output_rate(),
+            retries: self.retries,
+            latency_ms: Latency {
+                median: self.median_ms,
+                p90: self.p90_ms,
+            },
+        }
+    }
+}
+
 /// A plan or a refusal as the reports write it.
 pub fn decision_json(planned: &Planned) -> Value {
     match &planned.decision {

@@ -90,6 +90,16 @@ pub struct SimRow {
     pub categories: BTreeMap<FailureCategory, usize>,
 }
 
+impl SimRow {
+    /// Mean and (population) standard deviation of the success percentage over seeds.
+    pub fn mean_std(&self) -> (f64, f64) {
+        let n = self.rates.len().max(1) as f64;
+        let mean = self.rates.iter().sum::<f64>() / n;
+        let var = self.rates.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / n;
+        (mean, var.sqrt())
+    }
+}
+
 /// The skills of `registry` with a `simulation:` section, all or those in `only`.
 pub fn simulated_skills<'a>(
     registry: &'a Registry,

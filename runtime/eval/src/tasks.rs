@@ -96,6 +96,21 @@ pub fn read_cases(path: &Path, base: &SceneFile) -> Result<Vec<TaskCase>, EvalEr
     Ok(cases)
 }
 
+/// The cases of the kinds in `kinds`; with none named, every case whose line gives a goal
+/// (the kinds the data file can judge on the final world).
+pub fn select(cases: Vec<TaskCase>, kinds: &[String]) -> Vec<TaskCase> {
+    cases
+        .into_iter()
+        .filter(|case| {
+            if kinds.is_empty() {
+                !case.goal.is_empty()
+            } else {
+                kinds.contains(&case.task)
+            }
+        })
+        .collect()
+}
+
 /// How [`tasks`] lays out and runs each request.
 #[derive(Debug, Clone)]
 pub struct TasksOptions {

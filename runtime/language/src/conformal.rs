@@ -274,6 +274,26 @@ pub enum PlannerReason {
     UnfamiliarAction,
 }
 
+impl PlannerReason {
+    /// What the reason means, for people.
+    pub fn explain(self) -> &'static str {
+        match self {
+            PlannerReason::NoSkillFits => "no skill fits: out of scope or a multi-step task",
+            PlannerReason::Ambiguous => "ambiguous: several skills fit",
+            PlannerReason::Compound => {
+                "one skill fits, but the request asks for more than one call"
+            }
+            PlannerReason::NotARequest => "a question about the world, not a request for an action",
+            PlannerReason::UnfamiliarWords => {
+                "one skill is near, but the request speaks of things no skill does"
+            }
+            PlannerReason::UnfamiliarAction => {
+                "one skill is near, but the request opens with a word its examples never use"
+            }
+        }
+    }
+}
+
 /// A routed query: the set, every score against its threshold, the decision.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Routing {

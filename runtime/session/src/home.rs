@@ -9,6 +9,10 @@ pub const DATA_SEED: u64 = 7;
 /// The name of the checkpoint every command serves unless told otherwise.
 pub const DEFAULT_MODEL: &str = "default";
 
+/// The release checkpoint shipped with the code, relative to the project root (where the
+/// commands run, as for `skills/` and `robots/`); `DROM_RELEASE_MODEL` names another.
+pub const RELEASE_MODEL: &str = "models/diffusion/release";
+
 /// `DROM_HOME` (default `~/.cache/drom`) and what lives under it.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct Home {
@@ -47,9 +51,20 @@ impl Home {
         self.root.join("models").join("diffusion").join(name)
     }
 
-    /// The checkpoint served by default.
+    /// This home's own checkpoint: what `drom train` and fine-tunes write.
     pub fn default_model_dir(&self) -> PathBuf {
         self.model_dir(DEFAULT_MODEL)
+    }
+
+    /// The checkpoint commands serve: this home's own when it has one, else the release
+    /// checkpoint shipped with the code ([`RELEASE_MODEL`]).
+    pub fn served_model_dir(&self) -> PathBuf {
+        let own = self.default_model_dir();
+        if own.join("manifest.json").is_file() {
+            return own;
+        }
+        std::env::var_os("DROM_RELEASE_MODEL")
+            .map_or_else(|| PathBuf::from(RELEASE_MODEL), PathBuf::from)
     }
 
     /// PNG frames of a run called `slug`.

@@ -17,6 +17,24 @@ use crate::{Home, SessionError};
 /// Miscoverage of the planner's scope check: the share of in-scope phrasings it may refuse.
 pub const SCOPE_ALPHA: f64 = 0.02;
 
+/// The cubes of the paper's Franka prompt: the objects a request may name when routing
+/// without a scene (`drom classify`, `drom eval language`), until perception reports one.
+pub const DEFAULT_OBJECTS: &[&str] = &["red", "blue", "green", "black", "purple", "gray", "yellow"];
+
+/// Cubes called `ids`, at the origin: the objects a request may name without a scene.
+pub fn named_cubes(ids: &[String]) -> Vec<drom_core::SceneObject> {
+    ids.iter()
+        .map(|id| drom_core::SceneObject {
+            id: drom_core::ObjectId(id.clone()),
+            kind: "cube".to_string(),
+            pose: drom_core::ObjectPose {
+                position: [0.0; 3],
+                yaw_rad: 0.0,
+            },
+        })
+        .collect()
+}
+
 /// The encoder, the calibrated router and what depends on them.
 ///
 /// As the planner's [`Guide`] it orders few-shot examples by similarity to the request

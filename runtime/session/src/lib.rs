@@ -16,6 +16,9 @@
 //!   trajectory source (one sampler for both).
 //! - [`run_training`]: datasets built where missing, then a fresh, resumed or fine-tuned
 //!   run ([`TrainJob`], [`Known`]) and its checkpoint.
+//! - [`Session`]: a live session (`drom dev`) over generations, answering requests and
+//!   `:commands` with typed [`Answer`]s and reporting rebuilds, script reruns and
+//!   fine-tunes as typed [`Event`]s.
 //! - [`open_robot`], [`reset_to_scene`], [`SimReplay`]: the simulator as the rest of the
 //!   system uses it.
 //!
@@ -47,13 +50,14 @@ mod live;
 mod registry;
 mod request;
 mod run;
+mod session;
 mod sim;
 mod sources;
 mod training;
 
 pub use error::SessionError;
-pub use home::{DATA_SEED, DEFAULT_MODEL, Home};
-pub use language::{Language, SCOPE_ALPHA};
+pub use home::{DATA_SEED, DEFAULT_MODEL, Home, RELEASE_MODEL};
+pub use language::{DEFAULT_OBJECTS, Language, SCOPE_ALPHA, named_cubes};
 pub use live::{
     FineTune, FineTuneReport, Generation, Progress, Rebuilt, rebuild, sibling, swap_in,
     untrained_skills,
@@ -66,6 +70,14 @@ pub use request::{
 pub use run::{
     CallRecord, RobotRun, RobotRunOptions, RunFailed, RunOutcome, dry_run, run_on_robot,
 };
+pub use session::{
+    Answer, Command, Event, EventSink, FineTuneConfig, HELP, ModelNote, Ready, Reload,
+    ReloadTimings, RequestAnswer, RobotAttachment, ScriptReport, Session, SessionConfig, SkillRow,
+    Status, TrainedEvent, TrainingStart, TrainingStarted,
+};
 pub use sim::{SimReplay, open_robot, reset_to_scene, start_pose};
-pub use sources::{Generator, Sampled, ServedModel, diffusion_source, trajectory_source};
+pub use sources::{
+    GenerateRequest, Generated, Generator, Sampled, Served, ServedModel, Start, diffusion_source,
+    generate, trajectory_source,
+};
 pub use training::{Known, TrainEvents, TrainJob, Trained, run_training};

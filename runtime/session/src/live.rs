@@ -306,7 +306,7 @@ pub fn untrained_skills(registry: &Registry, model: &Path) -> Option<Vec<String>
                 !manifest
                     .skills
                     .iter()
-                    .any(|m| m.id == s.spec.id.0 && m.folder_hash == s.content_hash)
+                    .any(|m| m.id == s.spec.id.0 && m.folder_hash == s.motion_hash)
             })
             .map(|s| s.spec.id.0.clone())
             .collect(),
@@ -317,6 +317,12 @@ pub fn untrained_skills(registry: &Registry, model: &Path) -> Option<Vec<String>
 /// it as `<name>.previous`, for comparing before and after.
 pub fn swap_in(staging: &Path, model: &Path) -> Result<(), SessionError> {
     let failed = |what: String| move |e: std::io::Error| SessionError::Io(format!("{what}: {e}"));
+    if !model.exists() {
+        return std::fs::rename(staging, model).map_err(failed(format!(
+            "cannot move {} into place",
+            staging.display()
+        )));
+    }
     let previous = sibling(model, "previous");
     if previous.exists() {
         std::fs::remove_dir_all(&previous)

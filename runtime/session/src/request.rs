@@ -79,6 +79,29 @@ pub enum Deferral {
     },
 }
 
+impl std::fmt::Display for Deferral {
+    /// Why the router's answer was not run, for people.
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Deferral::Router { reason, detail } => match detail {
+                Some(detail) => write!(f, "{detail}"),
+                None => write!(f, "{}", reason.explain()),
+            },
+            Deferral::MissingArgument { skill, slot } => {
+                write!(f, "skill `{skill}`, but the request names no {slot}")
+            }
+            Deferral::AmbiguousArgument { skill, slot, named } => write!(
+                f,
+                "skill `{skill}`, but its {slot} is ambiguous ({})",
+                named.join(" or ")
+            ),
+            Deferral::Invalid { skill, detail } | Deferral::Unmet { skill, detail } => {
+                write!(f, "skill `{skill}`, but {detail}")
+            }
+        }
+    }
+}
+
 /// A request after routing.
 #[derive(Debug, Clone)]
 pub struct Routed {
@@ -162,6 +185,21 @@ pub struct PlannerOptions {
     pub choice: PlannerChoice,
     /// Few-shot examples in the prompt, the most similar to the request first.
     pub examples: usize,
+}
+
+impl PlannerChoice {
+    /// An OpenAI-compatible server at `base_url`; its bearer token, if any, from
+    /// `DROM_LLM_API_KEY` or else `OPENAI_API_KEY`.
+    pub fn http_from_env(base_url: String, model: String, timeout: Duration) -> PlannerChoice {
+        PlannerChoice::Http {
+            base_url,
+            model,
+            api_key: std::env::var("DROM_LLM_API_KEY")
+                .or_else(|_| std::env::var("OPENAI_API_KEY"))
+                .ok(),
+            timeout,
+        }
+    }
 }
 
 impl PlannerOptions {

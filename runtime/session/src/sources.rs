@@ -10,7 +10,7 @@ use burn::prelude::Device;
 use drom_core::robot::RobotSpec;
 use drom_core::skill::Skill;
 use drom_core::{Pose, Scene, Trajectory, Waypoint};
-use drom_diffusion::{DiffusionModel, RankLimits, SampleOptions, checkpoint, rank};
+use drom_diffusion::{DiffusionModel, RankLimits, SampleOptions, SampleRequest, checkpoint, rank};
 use drom_host::executor::CandidateSource;
 use drom_language::Encoder;
 use drom_script::TrajectorySource;
@@ -39,7 +39,7 @@ impl ServedModel {
             .skills
             .skills
             .iter()
-            .map(|s| (s.spec.id.0.clone(), s.content_hash.clone()))
+            .map(|s| (s.spec.id.0.clone(), s.motion_hash.clone()))
             .collect();
         let diff = checkpoint::check_skill_set(&model.manifest, dir, &skills)?;
         Ok(ServedModel {
@@ -200,12 +200,14 @@ impl Generator {
             temperature: self.temperature.unwrap_or(skill.spec.sampling.temperature),
         };
         let sampled = self.model.sample_with(
-            &id,
-            &self.embeddings[&id],
-            objects,
-            start,
-            n,
-            seed,
+            &SampleRequest {
+                skill: &id,
+                embedding: &self.embeddings[&id],
+                objects,
+                start,
+                n,
+                seed,
+            },
             &options,
         )?;
         let ranked = rank(sampled, &limits);
@@ -229,5 +231,150 @@ impl Generator {
             accepted: accepted.into_iter().map(|c| c.waypoints.clone()).collect(),
             rejected,
         })
+    }
+}
+
+/// Where a sampled trajectory starts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Start {
+    /// The robot's home pose.
+    Home,
+    /// This position, in the home orientation.
+    Position([f64; 3]),
+    /// This pose.
+    Pose(Pose),
+}
+
+/// Candidates for one skill, as `drom generate` asks for them.
+#[derive(Debug, Clone)]
+pub struct GenerateRequest {
+    /// The skill.
+    pub skill: String,
+    /// One pose per object it acts on, in its order.
+    pub objects: Vec<drom_core::ObjectPose>,
+    /// Where the arm starts; the gripper always starts as in the skill's data (a stack
+    /// starts holding the cube).
+    pub start: Start,
+    /// Condition on this text's embedding instead of the skill's description.
+    pub text: Option<String>,
+    /// Candidates.
+    pub n: usize,
+    /// Noise seed.
+    pub seed: u64,
+    /// DDIM steps (`None`: the checkpoint's).
+    pub steps: Option<usize>,
+    /// Sampling temperature (`None`: the skill's `sampling.temperature`).
+    pub temperature: Option<f64>,
+}
+
+/// A [`GenerateRequest`]'s candidates, ranked.
+#[derive(Debug, Clone)]
+pub struct Generated {
+    /// The text the model was conditioned on.
+    pub text: String,
+    /// DDIM steps taken.
+    pub steps: usize,
+    /// The candidates with their verdicts, and the best.
+    pub ranked: drom_diffusion::Ranked,
+    /// Time to sample.
+    pub elapsed: std::time::Duration,
+}
+
+/// Samples and ranks a skill's candidates with `model`, checked against `registry`.
+pub fn generate(
+    registry: &Registry,
+    model: &DiffusionModel,
+    encoder: &Encoder,
+    request: &GenerateRequest,
+) -> Result<Generated, SessionError> {
+    let (skill, robot) = skill_and_robot(&registry.skills.skills, &registry.robots, &request.skill)
+        .map_err(SessionError::Model)?;
+    let meta = model.skill(&request.skill)?;
+    let gripper = meta.gripper_pattern.first().map_or(-1.0, |&g| f64::from(g));
+    let home = Waypoint::from_pose(&robot.home, gripper);
+    let start = match request.start {
+        Start::Home => home,
+        Start::Position([x, y, z]) => {
+            Waypoint([x, y, z, home.0[3], home.0[4], home.0[5], home.0[6], gripper])
+        }
+        Start::Pose(pose) => Waypoint::from_pose(&pose, gripper),
+    };
+    let text = request
+        .text
+        .clone()
+        .unwrap_or_else(|| skill.spec.description.clone());
+    let embedding = encoder
+        .encode(&[text.as_str()])?
+        .pop()
+        .ok_or_else(|| SessionError::Model("the encoder returned nothing".into()))?;
+    let steps = request
+        .steps
+        .unwrap_or(model.manifest.config.diffusion.ddim_steps);
+    let options = SampleOptions {
+        ddim_steps: Some(steps),
+        temperature: request
+            .temperature
+            .unwrap_or(skill.spec.sampling.temperature),
+    };
+    let started = Instant::now();
+    let trajectories = model.sample_with(
+        &SampleRequest {
+            skill: &request.skill,
+            embedding: &embedding,
+            objects: &request.objects,
+            start: &start,
+            n: request.n,
+            seed: request.seed,
+        },
+        &options,
+    )?;
+    let elapsed = started.elapsed();
+    let ranked = rank(trajectories, &RankLimits::for_skill(meta, robot.workspace));
+    Ok(Generated {
+        text,
+        steps,
+        ranked,
+        elapsed,
+    })
+}
+
+/// A registry with the checkpoint served for it and the encoder that embeds requests:
+/// what every command that samples trajectories starts from.
+pub struct Served {
+    /// Skills and robots.
+    pub registry: Registry,
+    /// The checkpoint.
+    pub model: DiffusionModel,
+    /// all-MiniLM-L6-v2.
+    pub encoder: Arc<Encoder>,
+    /// Skills whose folders changed since the checkpoint was trained.
+    pub changed: Vec<String>,
+}
+
+impl Served {
+    /// The checkpoint in `dir` on `device`, checked against `registry`'s skills.
+    pub fn load(
+        registry: Registry,
+        dir: &Path,
+        device: &Device,
+        encoder: Arc<Encoder>,
+    ) -> Result<Served, SessionError> {
+        let served = ServedModel::load(dir, device, &registry)?;
+        Ok(Served {
+            registry,
+            model: served.model,
+            encoder,
+            changed: served.changed,
+        })
+    }
+
+    /// The executor's candidate source: `n` candidates a call.
+    pub fn candidate_source(self, n: usize) -> CandidateSource {
+        diffusion_source(&self.registry, Generator::new(self.model, self.encoder), n)
+    }
+
+    /// The dry run's trajectory source: the best of `n` candidates a call.
+    pub fn trajectory_source(self, n: usize) -> TrajectorySource {
+        trajectory_source(&self.registry, Generator::new(self.model, self.encoder), n)
     }
 }

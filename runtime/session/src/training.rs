@@ -406,6 +406,7 @@ pub fn run_training(
         best_loss,
         elapsed_s: last.elapsed_s,
         served_by: checkpoint::write_served(&dir, &served)?,
+        weights_sha256: None,
     };
     checkpoint::save(
         &dir,

@@ -308,7 +308,15 @@ pub struct Skill {
     pub folder: PathBuf,
     /// SHA-256 of the folder's content.
     pub content_hash: String,
+    /// SHA-256 of what its trajectories are made from: the folder without its wording
+    /// ([`LANGUAGE_FILES`]). A dataset or a checkpoint built from an equal motion hash is
+    /// current; edited utterances only re-embed the skill's requests.
+    pub motion_hash: String,
 }
+
+/// The files of a skill folder that hold only its wording for the router: changing them
+/// changes neither its datasets nor what a checkpoint learned of it.
+pub const LANGUAGE_FILES: [&str; 2] = ["utterances.txt", COUNTER_EXAMPLES_FILE];
 
 /// A folder that failed to load.
 #[derive(Debug)]
@@ -388,6 +396,7 @@ pub fn load_skill(folder: &Path, robots: &RobotSet) -> Result<Skill, Error> {
     let utterances = load_utterances(&folder.join("utterances.txt"))?;
     let counter_examples = load_counter_examples(&folder.join(COUNTER_EXAMPLES_FILE))?;
     let content_hash = crate::hash::hash_dir(folder)?;
+    let motion_hash = crate::hash::hash_dir_except(folder, &LANGUAGE_FILES)?;
     Ok(Skill {
         spec,
         demos,
@@ -395,6 +404,7 @@ pub fn load_skill(folder: &Path, robots: &RobotSet) -> Result<Skill, Error> {
         counter_examples,
         folder: folder.to_path_buf(),
         content_hash,
+        motion_hash,
     })
 }
 

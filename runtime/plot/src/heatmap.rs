@@ -1,10 +1,9 @@
 //! A labelled heat map (confusion matrices).
 
 use plotters::prelude::*;
-use plotters::style::FontStyle;
 
 /// Draws `value(row, col)` as a grid of shaded, numbered cells.
-pub fn draw(
+pub fn heatmap(
     path: &std::path::Path,
     title: &str,
     rows: &[String],
@@ -14,8 +13,7 @@ pub fn draw(
     if let Some(dir) = path.parent() {
         std::fs::create_dir_all(dir)?;
     }
-    let _ =
-        plotters::style::register_font("sans-serif", FontStyle::Normal, dejavu::sans::regular());
+    crate::register_font();
     let cell = 44i32;
     let (left, top) = (150i32, 150i32);
     let width = (left + cell * cols.len() as i32 + 20) as u32;
