@@ -162,16 +162,18 @@ demo() {
         echo "\$ drom classify \"$request\""
         "$drom" classify "$request" --top 3
     done
-    # The diffusion model: trained once, then reused. 35 minutes on 2 CPU cores (about
-    # 9700 steps) gave a model as good in the simulator as the cached long-trained one
-    # (`drom eval sim --rollouts 30`: 77-100% per skill; 10 minutes gives none feasible);
-    # DROM_DEMO_TRAIN sets it.
+    # The release model ships in models/diffusion/release; a model of this home's own
+    # (`drom train`) takes its place. Without either the demo trains one (DROM_DEMO_TRAIN
+    # sets the budget; 35 minutes on 2 CPU cores is about 9700 steps, 10 gives none feasible).
     local model="$DROM_HOME/models/diffusion/default"
-    if [ ! -f "$model/manifest.json" ]; then
+    if [ -f "$model/manifest.json" ]; then
+        say "using this home's trained diffusion model in $model"
+    elif [ -f models/diffusion/release/manifest.json ]; then
+        model=models/diffusion/release
+        say "using the shipped release model in $model (drom train trains your own)"
+    else
         say "training the diffusion model (${DROM_DEMO_TRAIN:-35m} budget; cached in $model)"
         "$drom" train --time-budget "${DROM_DEMO_TRAIN:-35m}"
-    else
-        say "using the trained diffusion model in $model"
     fi
     say "generating 10 candidates for two skills"
     "$drom" generate --skill pick_cube --object 0.35,0.05,0.02,30 --n 10 || true

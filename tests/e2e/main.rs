@@ -5,6 +5,7 @@
 mod augment;
 mod bundled;
 mod cache;
+mod release;
 
 use std::path::{Path, PathBuf};
 
