@@ -11,7 +11,7 @@
 //!   runs the router's one call when it can run here and the planner otherwise, and
 //!   returns a typed [`Scripted`] (route, deferral, plan, refusal, script).
 //! - [`dry_run`], [`run_on_robot`]: a checked script run, typed ([`RunOutcome`]).
-//! - [`ServedModel`], [`Generator`], [`diffusion_source`], [`trajectory_source`]: the
+//! - [`Served`], [`Generator`], [`diffusion_source`], [`trajectory_source`]: the
 //!   diffusion checkpoint as the executor's candidate source and the dry run's
 //!   trajectory source (one sampler for both).
 //! - [`run_training`]: datasets built where missing, then a fresh, resumed or fine-tuned
@@ -77,7 +77,7 @@ pub use session::{
 };
 pub use sim::{SimReplay, open_robot, reset_to_scene, start_pose};
 pub use sources::{
-    GenerateRequest, Generated, Generator, Sampled, Served, ServedModel, Start, diffusion_source,
-    generate, trajectory_source,
+    GenerateRequest, Generated, Generator, Sampled, Served, Start, diffusion_source, generate,
+    trajectory_source,
 };
 pub use training::{Known, TrainEvents, TrainJob, Trained, run_training};

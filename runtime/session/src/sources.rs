@@ -2,7 +2,7 @@
 //! registry, as the executor's candidate source and the dry run's trajectory source.
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -16,39 +16,6 @@ use drom_language::Encoder;
 use drom_script::TrajectorySource;
 
 use crate::{Registry, SessionError};
-
-/// A checkpoint loaded for a registry's skills.
-pub struct ServedModel {
-    /// The checkpoint.
-    pub model: DiffusionModel,
-    /// Its folder.
-    pub dir: PathBuf,
-    /// Skills whose folders changed since it was trained.
-    pub changed: Vec<String>,
-}
-
-impl ServedModel {
-    /// Loads the checkpoint in `dir` on `device` and compares it with `registry`'s skills.
-    pub fn load(
-        dir: &Path,
-        device: &Device,
-        registry: &Registry,
-    ) -> Result<ServedModel, SessionError> {
-        let model = checkpoint::load_model(dir, device)?;
-        let skills: Vec<(String, String)> = registry
-            .skills
-            .skills
-            .iter()
-            .map(|s| (s.spec.id.0.clone(), s.motion_hash.clone()))
-            .collect();
-        let diff = checkpoint::check_skill_set(&model.manifest, dir, &skills)?;
-        Ok(ServedModel {
-            model,
-            dir: dir.to_path_buf(),
-            changed: diff.changed,
-        })
-    }
-}
 
 /// The diffusion model as a script executor's candidate source: each call's objects from
 /// the perceived scene, `n` candidates from the current pose, accepted ones best first.
@@ -359,12 +326,19 @@ impl Served {
         device: &Device,
         encoder: Arc<Encoder>,
     ) -> Result<Served, SessionError> {
-        let served = ServedModel::load(dir, device, &registry)?;
+        let model = checkpoint::load_model(dir, device)?;
+        let skills: Vec<(String, String)> = registry
+            .skills
+            .skills
+            .iter()
+            .map(|s| (s.spec.id.0.clone(), s.motion_hash.clone()))
+            .collect();
+        let diff = checkpoint::check_skill_set(&model.manifest, dir, &skills)?;
         Ok(Served {
             registry,
-            model: served.model,
+            model,
             encoder,
-            changed: served.changed,
+            changed: diff.changed,
         })
     }
 
