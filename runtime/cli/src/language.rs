@@ -40,12 +40,30 @@ pub struct RouterArgs {
     pub(crate) objects: Vec<String>,
 }
 
+/// Deferral rules to turn off, for a study of what each is worth.
+#[derive(clap::Args, Clone, Default)]
+pub struct GuardArgs {
+    /// Turn a deferral rule off (repeatable): no_such_object, question, several_calls,
+    /// clauses, unfamiliar_opening.
+    #[arg(long = "without-guard", value_name = "GUARD")]
+    without_guard: Vec<drom_language::Guard>,
+}
+
+impl GuardArgs {
+    /// Turns the named rules off in `language`.
+    pub(crate) fn apply(&self, language: &mut Language) {
+        language.stack.guards.disabled = self.without_guard.iter().copied().collect();
+    }
+}
+
 #[derive(clap::Args)]
 pub struct ClassifyArgs {
     /// The request, in plain words.
     request: String,
     #[command(flatten)]
     router: RouterArgs,
+    #[command(flatten)]
+    guards: GuardArgs,
     /// How many scores to show.
     #[arg(long, default_value_t = 5)]
     top: usize,
@@ -58,6 +76,8 @@ pub struct EvalLanguageArgs {
     data: PathBuf,
     #[command(flatten)]
     router: RouterArgs,
+    #[command(flatten)]
+    guards: GuardArgs,
     /// Confusion-matrix heat map (default: `$DROM_HOME/eval/language_confusion.png`).
     #[arg(long)]
     png: Option<PathBuf>,
@@ -150,7 +170,8 @@ impl Language {
 }
 
 pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
-    let language = prepare(cli, &args.router)?;
+    let mut language = prepare(cli, &args.router)?;
+    args.guards.apply(&mut language);
     let started = std::time::Instant::now();
     let result = language.classify(&args.request)?;
     let elapsed_ms = started.elapsed().as_secs_f64() * 1e3;
@@ -209,7 +230,8 @@ pub fn classify(cli: &Cli, args: &ClassifyArgs) -> anyhow::Result<ExitCode> {
 
 pub fn eval(cli: &Cli, args: &EvalLanguageArgs) -> anyhow::Result<ExitCode> {
     let lines = drom_eval::labelled::read(&args.data)?;
-    let language = prepare(cli, &args.router)?;
+    let mut language = prepare(cli, &args.router)?;
+    args.guards.apply(&mut language);
     drom_eval::language::check_labels(&args.data, &lines, &language.registry)?;
     let started = std::time::Instant::now();
     let report = drom_eval::language::language(

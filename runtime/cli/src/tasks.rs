@@ -137,6 +137,8 @@ pub struct EvalSystemArgs {
     llm: LlmArgs,
     #[command(flatten)]
     router: RouterArgs,
+    #[command(flatten)]
+    guards: crate::language::GuardArgs,
     /// Also send every line to the planner alone, for the latency comparison.
     #[arg(long)]
     planner_only: bool,
@@ -518,6 +520,8 @@ pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
             println!("{}", serde_json::to_string(&asked)?);
         } else if let Some(planned) = &scripted.planned {
             print_refusal(planned);
+        } else if let Some(refusal) = &scripted.refusal {
+            println!("refused: {}", refusal.reason);
         }
         return Ok(ExitCode::FAILURE);
     };
@@ -562,6 +566,10 @@ pub fn ask(cli: &Cli, args: &AskArgs) -> anyhow::Result<ExitCode> {
 pub(crate) fn route_text(scripted: &Scripted) -> String {
     let set = scripted.set.join(", ");
     match &scripted.route {
+        Route::Skill { step } if scripted.resolved_by_world => format!(
+            "skill `{}` (prediction set {{{set}}}; the only one that can run here)",
+            step.action
+        ),
         Route::Skill { step } => format!("skill `{}` (prediction set {{{set}}})", step.action),
         Route::Planner {
             why: why @ Deferral::Router { detail, .. },
@@ -634,7 +642,8 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
     if let Some(limit) = args.limit {
         lines.truncate(limit);
     }
-    let language = prepare(cli, &args.router)?;
+    let mut language = prepare(cli, &args.router)?;
+    args.guards.apply(&mut language);
     let planner = LazyPlanner::new(args.llm.options());
     let pipeline = language.pipeline(&planner);
     let world = language.registry.world(&scene);

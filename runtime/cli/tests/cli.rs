@@ -239,7 +239,7 @@ fn classify_routes_plain_requests_and_sends_the_impossible_to_the_planner() {
         "{question}"
     );
     let sawn = classify(home.path(), "cut the red cube in half with the band saw");
-    assert_eq!(sawn["decision"]["reason"], "unfamiliar_words", "{sawn}");
+    assert_eq!(sawn["decision"]["reason"], "unfamiliar_action", "{sawn}");
     // Every skill's score and threshold are reported, so a user can see why.
     assert_eq!(weather["candidates"].as_array().unwrap().len(), 17);
     // The utterance embeddings were cached for the next call.

@@ -205,9 +205,6 @@ pub struct Router {
     /// Counter-examples left out because they contradict the skills' own utterances.
     #[serde(default)]
     pub set_aside: Vec<SetAside>,
-    /// Every word (lower case) of the skills' utterances and descriptions.
-    #[serde(default)]
-    pub vocabulary: std::collections::BTreeSet<String>,
     /// The classifier behind the relative score; without one (a router built by hand)
     /// the relative score compares the skills' nearest-example similarities.
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -266,12 +263,12 @@ pub enum PlannerReason {
     /// One skill fits, but the text asks a question about the world ("is the drawer
     /// open?") rather than for an action.
     NotARequest,
-    /// One skill fits, but the request speaks of several things that none of the skills'
-    /// examples mention ("unscrew the button from the panel and replace it").
-    UnfamiliarWords,
     /// One skill fits, but the request opens with a word none of that skill's examples
     /// use ("crush the red cube", near `pick_cube`): its action may not be the skill's.
     UnfamiliarAction,
+    /// The request names an object the scene does not have ("the orange cube" among
+    /// red, blue and green ones): refused, never planned with another object.
+    NoSuchObject,
 }
 
 impl PlannerReason {
@@ -284,12 +281,10 @@ impl PlannerReason {
                 "one skill fits, but the request asks for more than one call"
             }
             PlannerReason::NotARequest => "a question about the world, not a request for an action",
-            PlannerReason::UnfamiliarWords => {
-                "one skill is near, but the request speaks of things no skill does"
-            }
             PlannerReason::UnfamiliarAction => {
                 "one skill is near, but the request opens with a word its examples never use"
             }
+            PlannerReason::NoSuchObject => "the request names an object the scene does not have",
         }
     }
 }
@@ -425,7 +420,6 @@ pub fn calibrate(
         skills: router_skills,
         counter_examples: Vec::new(),
         set_aside: Vec::new(),
-        vocabulary: Default::default(),
         probe,
     })
 }
@@ -795,7 +789,6 @@ mod tests {
             skills: vec![skill("lift", unit(0.0), 0.2, 0.5)],
             counter_examples: Vec::new(),
             set_aside: Vec::new(),
-            vocabulary: Default::default(),
             probe: None,
         };
         let near_the_counter = unit(0.3);
@@ -881,7 +874,6 @@ mod tests {
             ],
             counter_examples: Vec::new(),
             set_aside: Vec::new(),
-            vocabulary: Default::default(),
             probe: None,
         };
         // Both are within 0.1 of the query, but it is much nearer `open`.

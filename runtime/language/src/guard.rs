@@ -1,17 +1,20 @@
 //! The rules that send a request the router gave one skill to the planner instead, and
-//! [`classify`]: route, apply them, extract the arguments.
+//! [`classify`]: ground, route, apply them, extract the arguments.
 //!
 //! Conformal prediction sees only how near a request is to each skill's examples. These
-//! rules see what nearness cannot: a question rather than a request, words no skill's
-//! examples use, a request for several calls, an action the skill's examples never name.
+//! rules see what nearness cannot: an object the scene lacks, a question rather than a
+//! request, a request for several calls, an action the skill's examples never name.
 //! Each is derived from the skills' own files (utterances, descriptions, object slots,
-//! `requires`) and the scene's object ids, never from evaluation sets.
+//! `requires`) and the scene's object ids; each can be turned off ([`Guard`]) and is
+//! kept because it measurably helps on requests written blind to the skills' files
+//! (README, "Routing on requests the project never saw").
 
 use std::collections::{BTreeMap, BTreeSet};
 
 use drom_core::SceneObject;
 use drom_core::skill::{Skill, SkillSet, SlotRole};
 
+use crate::ground::{ground, respell};
 use crate::{Argument, Decision, Encoder, LanguageError, PlannerReason, Router, Routing};
 
 /// A routed request with the arguments of the skill it routes to.
@@ -23,6 +26,64 @@ pub struct Classified {
     pub deferred_because: Option<String>,
     /// The routed skill's parameters, by slot name (empty for the planner).
     pub args: BTreeMap<String, Argument>,
+    /// The request as routed: another spelling of an object's id written as the id.
+    pub text: String,
+    /// A set of several was narrowed to its one member that can run in the world (set by
+    /// the caller that knows the world; [`classify`] does not).
+    pub resolved_by_world: bool,
+}
+
+/// One of the rules [`Guards::defer`] applies, by name, so that a study can turn it off
+/// (`drom eval language --without-guard NAME`) and measure what it is worth.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
+pub enum Guard {
+    /// The request opens as a question.
+    Question,
+    /// Sequencing words, more objects than the skill takes, a kind it does not act on.
+    SeveralCalls,
+    /// Clauses that route to different skills.
+    Clauses,
+    /// An opening word the skill's examples never use.
+    UnfamiliarOpening,
+    /// An object of an argument's kind the scene does not have ([`ground`]); also reads
+    /// another spelling of an id as the id.
+    NoSuchObject,
+}
+
+impl Guard {
+    /// Every rule, in the order [`Guards::defer`] applies them.
+    pub const ALL: [Guard; 5] = [
+        Guard::NoSuchObject,
+        Guard::Question,
+        Guard::SeveralCalls,
+        Guard::Clauses,
+        Guard::UnfamiliarOpening,
+    ];
+
+    /// The rule's name on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Guard::Question => "question",
+            Guard::SeveralCalls => "several_calls",
+            Guard::Clauses => "clauses",
+            Guard::UnfamiliarOpening => "unfamiliar_opening",
+            Guard::NoSuchObject => "no_such_object",
+        }
+    }
+}
+
+impl std::str::FromStr for Guard {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<Guard, String> {
+        Guard::ALL
+            .into_iter()
+            .find(|g| g.name() == text.trim())
+            .ok_or_else(|| {
+                let names: Vec<&str> = Guard::ALL.iter().map(|g| g.name()).collect();
+                format!("`{text}` is not a guard (one of: {})", names.join(", "))
+            })
+    }
 }
 
 /// What the rules need of each skill, computed once per set of skills.
@@ -30,6 +91,8 @@ pub struct Classified {
 pub struct Guards {
     /// Every form of every word of each skill's description and utterances, by skill id.
     forms: BTreeMap<String, BTreeSet<String>>,
+    /// Rules turned off (none by default).
+    pub disabled: BTreeSet<Guard>,
 }
 
 impl Guards {
@@ -40,13 +103,18 @@ impl Guards {
                 .iter()
                 .map(|skill| (skill.spec.id.0.clone(), skill_forms(skill)))
                 .collect(),
+            disabled: BTreeSet::new(),
         }
     }
 
+    fn on(&self, guard: Guard) -> bool {
+        !self.disabled.contains(&guard)
+    }
+
     /// Why a request the router sent to `skill` goes to the planner instead, if it does:
-    /// the first of these that holds, cheapest first, except that a request asking for
-    /// several calls is said to be compound before its opening is judged (a multi-step
-    /// request often opens with another skill's verb).
+    /// the first of these that holds. A request asking for several calls is said to be
+    /// compound before its opening is judged (a multi-step request often opens with
+    /// another skill's verb).
     pub fn defer(
         &self,
         skill: &str,
@@ -56,21 +124,26 @@ impl Guards {
         objects: &[SceneObject],
         text: &str,
     ) -> Result<Option<(PlannerReason, String)>, LanguageError> {
-        let ids = ids(objects);
-        if let Some(why) = asks_rather_than_requests(text) {
+        if self.on(Guard::Question)
+            && let Some(why) = asks_rather_than_requests(text)
+        {
             return Ok(Some((PlannerReason::NotARequest, why)));
-        }
-        if let Some(why) = unfamiliar_words(text, &router.vocabulary, &ids) {
-            return Ok(Some((PlannerReason::UnfamiliarWords, why)));
         }
         let Some(skill) = skills.get(skill) else {
             return Ok(None);
         };
-        if let Some(why) = beyond_one_call(text, skill, skills, objects) {
+        if self.on(Guard::SeveralCalls)
+            && let Some(why) = beyond_one_call(text, skill, skills, objects)
+        {
             return Ok(Some((PlannerReason::Compound, why)));
         }
-        if let Some(why) = clauses_ask_for_several(encoder, router, text)? {
+        if self.on(Guard::Clauses)
+            && let Some(why) = clauses_ask_for_several(encoder, router, text)?
+        {
             return Ok(Some((PlannerReason::Compound, why)));
+        }
+        if !self.on(Guard::UnfamiliarOpening) {
+            return Ok(None);
         }
         let id = &skill.spec.id.0;
         let empty = BTreeSet::new();
@@ -88,9 +161,11 @@ impl Guards {
     }
 }
 
-/// Routes `text`, applies the [`Guards`], and extracts the routed skill's arguments from
-/// the scene's `objects` of each parameter's kind (a parameter called `target` is where
-/// the held object goes: "on the blue one").
+/// Grounds the words of `text` that qualify an argument's noun in the scene's `objects`
+/// ([`ground`]: another spelling of an id is read as the id, an object the scene lacks
+/// defers with [`PlannerReason::NoSuchObject`]), routes it, applies the [`Guards`], and
+/// extracts the routed skill's arguments from the `objects` of each parameter's kind (a
+/// parameter called `target` is where the held object goes: "on the blue one").
 pub fn classify(
     skills: &SkillSet,
     guards: &Guards,
@@ -99,13 +174,27 @@ pub fn classify(
     objects: &[SceneObject],
     text: &str,
 ) -> Result<Classified, LanguageError> {
+    let grounded = match guards.on(Guard::NoSuchObject) {
+        true => ground(skills, encoder, objects, text)?,
+        false => Default::default(),
+    };
+    let text = &grounded
+        .aliases
+        .iter()
+        .fold(text.to_owned(), |text, (word, id)| respell(&text, word, id));
     let embedding = crate::embed_requests(encoder, &[text])?
         .into_iter()
         .next()
         .ok_or_else(|| LanguageError::Tokenizer("no embedding for the request".to_string()))?;
     let mut routing = router.route(&embedding);
     let mut deferred_because = None;
-    if let Decision::Skill { skill } = &routing.decision
+    if let Some(missing) = grounded.missing {
+        tracing::debug!(%missing, request = text, "the request names no object of the scene");
+        routing.decision = Decision::Planner {
+            reason: PlannerReason::NoSuchObject,
+        };
+        deferred_because = Some(missing.to_string());
+    } else if let Decision::Skill { skill } = &routing.decision
         && let Some((reason, why)) = guards.defer(skill, skills, encoder, router, objects, text)?
     {
         tracing::debug!(
@@ -117,32 +206,42 @@ pub fn classify(
         routing.decision = Decision::Planner { reason };
         deferred_because = Some(why);
     }
-    let mut args = BTreeMap::new();
-    if let Decision::Skill { skill } = &routing.decision
-        && let Some(skill) = skills.get(skill)
-    {
-        for slot in skill
-            .spec
-            .objects
-            .iter()
-            .filter(|o| o.role == SlotRole::Parameter)
-        {
+    let args = match &routing.decision {
+        Decision::Skill { skill } => skills
+            .get(skill)
+            .map(|skill| arguments(skill, objects, text))
+            .unwrap_or_default(),
+        Decision::Planner { .. } => BTreeMap::new(),
+    };
+    Ok(Classified {
+        routing,
+        deferred_because,
+        args,
+        text: text.clone(),
+        resolved_by_world: false,
+    })
+}
+
+/// `skill`'s parameters as `text` names them among the `objects` of each parameter's
+/// kind (a parameter called `target` is where the held object goes: "on the blue one").
+pub fn arguments(skill: &Skill, objects: &[SceneObject], text: &str) -> BTreeMap<String, Argument> {
+    skill
+        .spec
+        .objects
+        .iter()
+        .filter(|o| o.role == SlotRole::Parameter)
+        .map(|slot| {
             let of_kind: Vec<String> = objects
                 .iter()
                 .filter(|o| o.kind == slot.kind)
                 .map(|o| o.id.0.clone())
                 .collect();
-            args.insert(
+            (
                 slot.name.clone(),
                 crate::extract_argument(text, &of_kind, slot.name == "target"),
-            );
-        }
-    }
-    Ok(Classified {
-        routing,
-        deferred_because,
-        args,
-    })
+            )
+        })
+        .collect()
 }
 
 /// Words that open a question about the world; "could you …?" and "would you …?" ask
@@ -175,35 +274,6 @@ fn asks_rather_than_requests(text: &str) -> Option<String> {
         .any(|opening| lower.starts_with(opening));
     (QUESTION_OPENERS.contains(&first) && !requesting)
         .then(|| format!("it opens as a question (`{first}`)"))
-}
-
-/// Words of a request that no skill's examples use, at most, before it goes to the
-/// planner. Similarity to a skill's examples can stay high while the request speaks of
-/// other things ("cut the red cube in half with the band saw"); sending an unusual
-/// wording to the planner costs a plan, sending a foreign request to a skill moves the
-/// robot.
-const MAX_UNFAMILIAR_WORDS: usize = 2;
-
-/// Why `text` is not any skill's wording, if it is not: more than
-/// [`MAX_UNFAMILIAR_WORDS`] of its words (three letters or more; a plural counts as its
-/// singular) are neither in the skills' `vocabulary` nor among the `objects`.
-fn unfamiliar_words(
-    text: &str,
-    vocabulary: &BTreeSet<String>,
-    objects: &[String],
-) -> Option<String> {
-    let known =
-        |w: &str| vocabulary.contains(w) || objects.iter().any(|o| o.eq_ignore_ascii_case(w));
-    let unfamiliar: Vec<String> = crate::words(text)
-        .filter(|w| w.chars().count() >= 3 && !known(w) && !w.strip_suffix('s').is_some_and(known))
-        .collect();
-    (unfamiliar.len() > MAX_UNFAMILIAR_WORDS).then(|| {
-        format!(
-            "{} of its words are in no skill's examples ({})",
-            unfamiliar.len(),
-            unfamiliar.join(", ")
-        )
-    })
 }
 
 /// Words that can open a request without naming its action: pronouns, articles,
@@ -272,11 +342,6 @@ fn argument_kinds(skills: &SkillSet) -> Vec<&str> {
         .flat_map(|skill| skill.spec.parameters())
         .map(|slot| slot.kind.as_str())
         .collect()
-}
-
-/// The ids of `objects`.
-fn ids(objects: &[SceneObject]) -> Vec<String> {
-    objects.iter().map(|o| o.id.0.clone()).collect()
 }
 
 /// Every form ([`word_forms`]) of every word of `skill`'s description and utterances.
@@ -406,9 +471,27 @@ fn beyond_one_call(
     // Only objects a call can be given count: those of a kind some skill takes as a
     // parameter. The others (the drawer, the battery, the dock) are found by type.
     let arguments = argument_kinds(skills);
+    // "the yellow button": an id before the name of a kind that is never an argument
+    // qualifies that object and names none of its own.
+    let fixtures: BTreeSet<&str> = skills
+        .skills
+        .iter()
+        .flat_map(|other| other.spec.objects.iter().map(|slot| slot.kind.as_str()))
+        .filter(|kind| !arguments.contains(kind))
+        .flat_map(|kind| [kind, kind.rsplit('_').next().unwrap_or(kind)])
+        .collect();
+    let names = |id: &str| {
+        let id = id.to_lowercase();
+        words.iter().enumerate().any(|(i, w)| {
+            (*w == id || w.strip_suffix('s') == Some(id.as_str()))
+                && !words
+                    .get(i + 1)
+                    .is_some_and(|next| fixtures.contains(next.as_str()))
+        })
+    };
     let named: Vec<&SceneObject> = objects
         .iter()
-        .filter(|o| mentions(&o.id.0) && arguments.contains(&o.kind.as_str()))
+        .filter(|o| names(&o.id.0) && arguments.contains(&o.kind.as_str()))
         .collect();
     if named.len() > parameters {
         return Some(format!(
@@ -545,35 +628,11 @@ mod tests {
             // Objects found by type are not arguments: naming them asks for nothing more.
             ("pick up the battery", "pick_battery"),
             ("now put the battery back onto the dock", "place_battery"),
+            // An id before another kind's name qualifies that object.
+            ("press the yellow button", "button"),
         ];
         for (text, skill) in single {
             assert_eq!(beyond(text, skill), None, "{text}");
-        }
-    }
-
-    #[test]
-    fn requests_speaking_of_things_no_skill_does_are_unfamiliar() {
-        let vocabulary = crate::vocabulary(&skills().skills);
-        let objects = cubes();
-        let foreign = unfamiliar_words(
-            "cut the red cube in half with the band saw",
-            &vocabulary,
-            &objects,
-        );
-        assert!(
-            foreign.as_deref().is_some_and(|w| w.contains("saw")),
-            "{foreign:?}"
-        );
-        for familiar in [
-            "pick up the red cube",
-            "put the blue blocks in the drawer",
-            "",
-        ] {
-            assert_eq!(
-                unfamiliar_words(familiar, &vocabulary, &objects),
-                None,
-                "{familiar}"
-            );
         }
     }
 

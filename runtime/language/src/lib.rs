@@ -27,6 +27,7 @@ mod args;
 mod conformal;
 mod encoder;
 mod error;
+mod ground;
 mod guard;
 mod model;
 mod probe;
@@ -44,10 +45,9 @@ pub use encoder::{
     EMBEDDING_DIM, Embedding, Encoder, MAX_TOKENS, MODEL_PACKAGE, cosine, default_model_dir,
 };
 pub use error::LanguageError;
-pub use guard::{Classified, Guards, classify};
+pub use ground::{Grounded, NoSuchObject, ground, respell};
+pub use guard::{Classified, Guard, Guards, arguments, classify};
 pub use model::{MiniLm, MiniLmConfig, Products};
 pub use probe::Probe;
-pub use skills::{
-    embed_counter_examples, embed_requests, embed_utterances, router_for, vocabulary, words,
-};
+pub use skills::{embed_counter_examples, embed_requests, embed_utterances, router_for, words};
 pub use wording::routing_text;

@@ -86,15 +86,6 @@ pub fn words(text: &str) -> impl Iterator<Item = String> + '_ {
         .map(str::to_lowercase)
 }
 
-/// Every word of the skills' utterances and descriptions.
-pub fn vocabulary(skills: &[Skill]) -> std::collections::BTreeSet<String> {
-    skills
-        .iter()
-        .flat_map(|skill| std::iter::once(&skill.spec.description).chain(&skill.utterances))
-        .flat_map(|line| words(line))
-        .collect()
-}
-
 fn embed_cached(
     dir: &Path,
     id: &str,
@@ -149,9 +140,7 @@ pub fn router_for(
         &with_texts,
         embed_counter_examples(skills, encoder, cache_dir)?,
     );
-    let mut router = router.with_counter_examples(kept, set_aside);
-    router.vocabulary = vocabulary(skills);
-    Ok(router)
+    Ok(router.with_counter_examples(kept, set_aside))
 }
 
 fn cache_path(dir: &Path, id: &str, utterances: &[String]) -> PathBuf {

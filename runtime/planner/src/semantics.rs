@@ -160,6 +160,18 @@ fn simulate(
     (before, Ok(state))
 }
 
+/// Whether `step`'s effects hold already in `world`: running it would change no fact
+/// (`grab_handle` with the handle held). An unknown action's do not.
+pub fn effects_hold(world: &World, step: &PlanStep) -> bool {
+    let Some(skill) = world.skill(&step.action) else {
+        return false;
+    };
+    let before = initial_state(world);
+    let mut after = before.clone();
+    apply(world, skill, step, &mut after);
+    after == before
+}
+
 /// The facts after the plan runs, when every requirement holds on the way.
 pub fn state_after(world: &World, steps: &[PlanStep]) -> Result<BTreeSet<Fact>, Unmet> {
     simulate(world, steps).1

@@ -116,7 +116,8 @@ pub struct Routed {
 pub struct Refusal {
     /// For people.
     pub reason: String,
-    /// The model refused (true), or the planner's checks rejected its plans (false).
+    /// The model refused (true), or the planner's checks rejected its plans or the request
+    /// names an object the scene lacks (false).
     pub by_model: bool,
 }
 
@@ -132,6 +133,9 @@ pub struct Scripted {
     /// Where the request went.
     #[serde(flatten)]
     pub route: Route,
+    /// The prediction set held several skills and only the routed one can run here.
+    #[serde(skip_serializing_if = "std::ops::Not::not")]
+    pub resolved_by_world: bool,
     /// The calls of the script, in order; `None` when the planner refused.
     pub plan: Option<Vec<PlanStep>>,
     /// Why nothing was planned, when the planner refused.
@@ -283,11 +287,92 @@ impl Pipeline<'_> {
     /// valid in `world` and can run there; the planner otherwise. A request may name any
     /// of `world`'s objects.
     pub fn route(&self, text: &str, world: &World) -> Result<Routed, SessionError> {
-        let classified =
+        let mut classified =
             self.language
                 .classify(&self.registry.skills, &world.scene.objects, text)?;
+        if classified.routing.decision
+            == (RouterDecision::Planner {
+                reason: PlannerReason::Ambiguous,
+            })
+        {
+            self.resolve_by_world(&mut classified, world)?;
+        }
         let route = runnable(&classified, world);
         Ok(Routed { classified, route })
+    }
+
+    /// Narrows a set of several skills to its one member that can run in `world` (its
+    /// arguments named, its requirements met) when every other member's effects hold
+    /// already, unless a deferral rule holds for the member kept. Words cannot tell
+    /// "handle in hand, open the drawer" from a request to grab the handle; the world
+    /// can: with the handle held, only open_drawer runs, and grab_handle would change
+    /// nothing. A member that is ahead of the world instead (place_in_drawer beside a
+    /// runnable pick_cube) asks for more than the runnable one: the request stays
+    /// ambiguous and goes to the planner.
+    fn resolve_by_world(
+        &self,
+        classified: &mut Classified,
+        world: &World,
+    ) -> Result<(), SessionError> {
+        let objects = &world.scene.objects;
+        let mut runnable_members = Vec::new();
+        let mut done_members = 0;
+        for skill in classified
+            .routing
+            .set
+            .iter()
+            .filter_map(|id| self.registry.skills.get(id))
+        {
+            let id = skill.spec.id.0.clone();
+            let args = drom_language::arguments(skill, objects, &classified.text);
+            let mut member = classified.clone();
+            member.routing.decision = RouterDecision::Skill { skill: id.clone() };
+            member.args = args.clone();
+            match runnable(&member, world) {
+                Route::Skill { .. } => runnable_members.push((id, args)),
+                Route::Planner { .. } => {
+                    let found: Option<Vec<String>> = args
+                        .values()
+                        .map(|a| match a {
+                            Argument::Found(id) => Some(id.clone()),
+                            _ => None,
+                        })
+                        .collect();
+                    let step = found.map(|found| PlanStep {
+                        action: id,
+                        object: found.into_iter().next(),
+                    });
+                    if step.is_some_and(|step| drom_planner::semantics::effects_hold(world, &step))
+                    {
+                        done_members += 1;
+                    }
+                }
+            }
+        }
+        let [(skill, args)] = runnable_members.as_slice() else {
+            return Ok(());
+        };
+        if done_members + 1 != classified.routing.set.len() {
+            return Ok(());
+        }
+        if let Some((reason, why)) = self.language.guards.defer(
+            skill,
+            &self.registry.skills,
+            &self.language.encoder,
+            &self.language.router,
+            objects,
+            &classified.text,
+        )? {
+            classified.routing.decision = RouterDecision::Planner { reason };
+            classified.deferred_because = Some(why);
+            return Ok(());
+        }
+        classified.routing.decision = RouterDecision::Skill {
+            skill: skill.clone(),
+        };
+        classified.args = args.clone();
+        classified.resolved_by_world = true;
+        Ok(())
     }
 
     /// Routes `text` in `world` and writes its script: one call from the router, or the
@@ -299,6 +384,7 @@ impl Pipeline<'_> {
             set: classified.routing.set.clone(),
             args: classified.args.clone(),
             route,
+            resolved_by_world: classified.resolved_by_world,
             plan: None,
             refusal: None,
             script: None,
@@ -315,6 +401,23 @@ impl Pipeline<'_> {
             let items = [PlanItem::Step(step.clone())];
             scripted.script = Some(to_script(&header, &Body::Items(&items)));
             scripted.plan = Some(vec![step]);
+            return Ok(scripted);
+        }
+        // An object the scene lacks is refused here: a planner would plan with another.
+        if let Route::Planner {
+            why:
+                Deferral::Router {
+                    reason: reason @ PlannerReason::NoSuchObject,
+                    detail,
+                },
+        } = &scripted.route
+        {
+            scripted.refusal = Some(Refusal {
+                reason: detail
+                    .clone()
+                    .unwrap_or_else(|| reason.explain().to_owned()),
+                by_model: false,
+            });
             return Ok(scripted);
         }
         let planned = self

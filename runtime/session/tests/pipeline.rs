@@ -87,6 +87,81 @@ fn requests_route_to_one_call_or_to_the_planner_with_the_reason() {
             why: Deferral::Router { .. }
         }
     ));
+    // An object the scene lacks is refused without the planner (which is not loadable
+    // here): planned, it would be done with another cube.
+    for missing in ["grab the orange cube", "lift the brown block off the table"] {
+        assert!(
+            matches!(
+                route(missing),
+                Route::Planner {
+                    why: Deferral::Router {
+                        reason: drom_language::PlannerReason::NoSuchObject,
+                        ..
+                    }
+                }
+            ),
+            "{missing}: {:?}",
+            route(missing)
+        );
+        let scripted = pipeline.script_for(missing, &world).unwrap();
+        let refusal = scripted.refusal.expect("refused");
+        assert!(refusal.reason.contains("no `"), "{}", refusal.reason);
+        assert!(scripted.script.is_none() && scripted.planner.is_none());
+    }
+    // Another spelling of a cube's id is that cube.
+    let Route::Skill { step } = route("Pick up the grey block.") else {
+        panic!("grey is gray")
+    };
+    assert_eq!(step.object.as_deref(), Some("gray"));
+    // Words before a cube that are not names of cubes are not judged so.
+    for present in [
+        "pick up the held cube",
+        "pick up the nearest red cube",
+        "press the yellow button",
+    ] {
+        assert!(
+            !matches!(
+                route(present),
+                Route::Planner {
+                    why: Deferral::Router {
+                        reason: drom_language::PlannerReason::NoSuchObject,
+                        ..
+                    }
+                }
+            ),
+            "{present}"
+        );
+    }
+    // Words of state are read against the world: near both grab_handle and open_drawer,
+    // the request is open_drawer's where the handle is held (grab_handle would change
+    // nothing there), and stays the planner's with the hand empty, where open_drawer is
+    // ahead of the world rather than done.
+    let held = "the handle is held, now open the drawer";
+    let holding = drom_planner::semantics::world_where_runnable(
+        &world,
+        &drom_core::plan::PlanStep {
+            action: "open_drawer".into(),
+            object: None,
+        },
+    )
+    .unwrap();
+    let routed = pipeline.route(held, &holding).unwrap();
+    assert!(
+        routed.classified.routing.set.len() >= 2,
+        "{:?}",
+        routed.classified.routing.set
+    );
+    assert!(
+        matches!(routed.route, Route::Skill { ref step } if step.action == "open_drawer"),
+        "{:?}",
+        routed.route
+    );
+    assert!(routed.classified.resolved_by_world);
+    assert!(
+        matches!(route(held), Route::Planner { .. }),
+        "{:?}",
+        route(held)
+    );
     // The planner is asked only now, and its failure to load is an error, not a guess.
     let error = pipeline
         .script_for("stack the red cube on the blue one", &world)
