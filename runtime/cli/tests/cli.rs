@@ -147,6 +147,24 @@ fn classify_refuses_a_temperature_that_is_not_positive() {
 }
 
 #[test]
+fn classify_refuses_an_unknown_guard_and_names_the_known_ones() {
+    let home = tempfile::tempdir().unwrap();
+    let out = drom(
+        home.path(),
+        &root().join("skills"),
+        &["classify", "open the drawer", "--without-guard", "courtesy"],
+    );
+    assert!(!out.status.success());
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("--without-guard")
+            && err.contains("`courtesy` is not a guard")
+            && err.contains("unfamiliar_opening"),
+        "{err}"
+    );
+}
+
+#[test]
 fn augment_refuses_an_unknown_skill_by_name() {
     let home = tempfile::tempdir().unwrap();
     let out = drom(
