@@ -22,3 +22,4 @@ augmentation:
       z: [0.55, 0.75]
 # Symbolic semantics for the planner: what must hold before, what holds after.
 requires: [hand_empty]
+effects: [pressed(button)]

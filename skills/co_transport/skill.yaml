@@ -24,3 +24,4 @@ augmentation:
     frame: anchor
 # Symbolic semantics for the planner: what must hold before, what holds after.
 requires: [hand_empty]
+effects: [carried(load)]

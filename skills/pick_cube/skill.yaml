@@ -29,8 +29,9 @@ augmentation:
       y: [-0.15, 0.15]
       z: [0.35, 0.50]
 # Symbolic semantics for the planner: what must hold before, what holds after.
-requires: [hand_empty]
-effects: [holding(object), not hand_empty]
+# A cube is picked from the table: not from under another cube, not from the drawer.
+requires: [hand_empty, "not on(_, object)", not in_drawer(object)]
+effects: [holding(object), not hand_empty, "not on(object, _)"]
 planner:
   examples:
     - query: "Pick up the red cube"

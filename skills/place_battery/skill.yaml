@@ -22,7 +22,7 @@ augmentation:
       z: [0.30, 0.40]
 # Symbolic semantics for the planner: what must hold before, what holds after.
 requires: [holding_battery]
-effects: [not holding_battery, hand_empty]
+effects: [battery_docked, not holding_battery, hand_empty]
 planner:
   examples:
     - query: "Move the battery to its dock"

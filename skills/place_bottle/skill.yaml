@@ -22,7 +22,7 @@ augmentation:
       z: [0.28, 0.36]
 # Symbolic semantics for the planner: what must hold before, what holds after.
 requires: [holding_bottle]
-effects: [not holding_bottle, hand_empty]
+effects: [bottle_on_target, not holding_bottle, hand_empty]
 planner:
   examples:
     - query: "Set the bottle on its target"

@@ -36,8 +36,8 @@ placement:
   spots_m: [[0.07, 0.0], [0.005, 0.0], [0.07, 0.08], [0.07, -0.08], [0.005, 0.08], [0.005, -0.08]]
   clearance_m: 0.06
 # Symbolic semantics for the planner: what must hold before, what holds after.
-requires: [holding(_), drawer_open]
-effects: [not holding(_), hand_empty]
+requires: [holding(?held), drawer_open]
+effects: [in_drawer(?held), not holding(?held), hand_empty]
 planner:
   examples:
     - query: "Put the red cube in the drawer"
@@ -46,6 +46,23 @@ planner:
         - {action: grab_handle}
         - {action: open_drawer}
         - {action: pick_cube, object: red}
+        - {action: place_in_drawer}
+        - {action: close_drawer}
+    - query: "Put the green cube in the drawer but leave the drawer open"
+      thinking: "open the drawer, put the green cube in, and do not close it"
+      plan:
+        - {action: grab_handle}
+        - {action: open_drawer}
+        - {action: pick_cube, object: green}
+        - {action: place_in_drawer}
+    - query: "Stack the blue cube on the red cube, then hide the green cube"
+      thinking: "stack blue on red, then open the drawer, put green in and close it"
+      plan:
+        - {action: pick_cube, object: blue}
+        - {action: stack_cube, object: red}
+        - {action: grab_handle}
+        - {action: open_drawer}
+        - {action: pick_cube, object: green}
         - {action: place_in_drawer}
         - {action: close_drawer}
     - query: "Put every cube away in the drawer"

@@ -22,6 +22,7 @@ augmentation:
       z: [0.20, 0.30]
 # Symbolic semantics for the planner: what must hold before, what holds after.
 requires: [holding_cup]
+effects: [poured_into(container)]
 planner:
   examples:
     - query: "Pour the water into the bowl"

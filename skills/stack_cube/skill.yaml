@@ -30,8 +30,9 @@ augmentation:
       y: [-0.1, 0.1]
       z: [0.14, 0.22]
 # Symbolic semantics for the planner: what must hold before, what holds after.
-requires: [holding(_), not holding(target)]
-effects: [not holding(_), hand_empty]
+# The held cube (?held) ends on the target, which must be clear and on the table.
+requires: [holding(?held), not holding(target), "not on(_, target)", not in_drawer(target)]
+effects: ["on(?held, target)", not holding(?held), hand_empty]
 planner:
   examples:
     - query: "Stack the green cube on the yellow"
@@ -42,6 +43,13 @@ planner:
     - query: "Place the blue block onto the red block"
       thinking: "blue goes on top of red: pick blue, then stack it on red"
       plan:
+        - {action: pick_cube, object: blue}
+        - {action: stack_cube, object: red}
+    - query: "Build a tower with yellow at the bottom, red in the middle and blue on top"
+      thinking: "bottom up: red goes on yellow, then blue on red"
+      plan:
+        - {action: pick_cube, object: red}
+        - {action: stack_cube, object: yellow}
         - {action: pick_cube, object: blue}
         - {action: stack_cube, object: red}
 # The world a simulator starts this skill in: a second cube already in the hand.

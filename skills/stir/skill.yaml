@@ -25,4 +25,6 @@ augmentation:
       x: [0.35, 0.60]
       y: [0.0, 0.25]
       z: [0.55, 0.75]
-# Symbolic semantics for the planner: none; the tool starts in the gripper.
+# Symbolic semantics for the planner: the tool starts in the gripper, so nothing is
+# required; afterwards the job is done.
+effects: [stirred(container)]

@@ -72,16 +72,27 @@ fn a_changed_skill_invalidates_only_its_own_entry() {
     assert_eq!((worded.n_generated(), worded.n_cached()), (0, 2));
     assert!(matches!(worded.combined, Combined::Unchanged));
 
-    // Any edit of skill.yaml (DMP, augmentation, ranges) makes that skill's entry anew.
+    // Nor are comments and what only the planner reads (`requires`, `effects`, `planner`).
     let yaml = skills.path().join("stack_cube/skill.yaml");
     let text = std::fs::read_to_string(&yaml).unwrap();
-    std::fs::write(&yaml, format!("{text}# reviewed\n")).unwrap();
+    let planner_only =
+        format!("{text}# reviewed\n").replacen("effects: [", "effects: [stacked, ", 1);
+    assert_ne!(planner_only, format!("{text}# reviewed\n"));
+    std::fs::write(&yaml, planner_only).unwrap();
+    let annotated = run(skills.path(), &cache, 7);
+    assert_eq!((annotated.n_generated(), annotated.n_cached()), (0, 2));
+    assert!(matches!(annotated.combined, Combined::Unchanged));
+    assert_eq!(std::fs::read(cache.dataset_path()).unwrap(), bytes);
+
+    // An edit of what trajectories are made from (DMP, augmentation, ranges) makes that
+    // skill's entry anew.
+    assert!(text.contains("alpha_y: 25.0"));
+    std::fs::write(&yaml, text.replacen("alpha_y: 25.0", "alpha_y: 24.0", 1)).unwrap();
     let third = run(skills.path(), &cache, 7);
     assert_eq!(outcome(&third, "stack_cube"), "generated");
     assert_eq!(outcome(&third, "pick_cube"), "cached");
     assert!(matches!(third.combined, Combined::Written));
-    // A comment does not change trajectories: same bytes, a new manifest.
-    assert_eq!(std::fs::read(cache.dataset_path()).unwrap(), bytes);
+    assert_ne!(std::fs::read(cache.dataset_path()).unwrap(), bytes);
     let stack_entries = std::fs::read_dir(cache.entries_dir())
         .unwrap()
         .filter(|e| {

@@ -51,6 +51,11 @@ pub struct LlmArgs {
     /// Few-shot examples in the prompt: the most similar to the request, by MiniLM.
     #[arg(long, default_value_t = 6)]
     examples: usize,
+    /// What the language model writes: `goals` (facts that must hold at the end; the
+    /// symbolic search over the skills' requires/effects finds the plan) or `sequence`
+    /// (the calls themselves, as in the paper).
+    #[arg(long, default_value = "goals")]
+    plan_from: drom_planner::PlanMode,
 }
 
 #[derive(clap::Args)]
@@ -170,6 +175,7 @@ impl LlmArgs {
         PlannerOptions {
             choice,
             examples: self.examples,
+            mode: self.plan_from,
         }
     }
 }
@@ -646,11 +652,10 @@ pub fn eval_system(cli: &Cli, args: &EvalSystemArgs) -> anyhow::Result<ExitCode>
     args.guards.apply(&mut language);
     let planner = LazyPlanner::new(args.llm.options());
     let pipeline = language.pipeline(&planner);
-    let world = language.registry.world(&scene);
     let bar = progress_bar(cli, lines.len(), "requests");
     let report = drom_eval::system(
         &pipeline,
-        &world,
+        &scene,
         &lines,
         drom_eval::SystemOptions {
             planner_only: args.planner_only,

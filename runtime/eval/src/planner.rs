@@ -130,10 +130,16 @@ impl PlannerReport {
 /// A plan or a refusal as the reports write it.
 pub fn decision_json(planned: &Planned) -> Value {
     match &planned.decision {
-        Decision::Plan(plan) => json!({
-            "plan": plan.steps.iter().map(|s| json!({"action": s.step.action, "object": s.step.object, "added": s.added})).collect::<Vec<_>>(),
-            "thinking": plan.thinking,
-        }),
+        Decision::Plan(plan) => {
+            let mut value = json!({
+                "plan": plan.steps.iter().map(|s| json!({"action": s.step.action, "object": s.step.object, "added": s.added})).collect::<Vec<_>>(),
+                "thinking": plan.thinking,
+            });
+            if !plan.goal.is_empty() {
+                value["goal"] = json!(plan.goal);
+            }
+            value
+        }
         Decision::Refusal { reason, by_model } => json!({"refusal": reason, "by_model": by_model}),
     }
 }
@@ -194,13 +200,20 @@ pub fn planner(
     })
 }
 
-/// Whether a raw model output is a well-formed plan or refusal for this world.
+/// Whether a raw model output is a well-formed plan, goal or refusal for this world.
 pub fn output_is_valid(output: &str, world: &World) -> bool {
     let Ok(value) = serde_json::from_str::<Value>(output) else {
         return false;
     };
-    if value.get("refusal").is_some_and(|r| r.is_string()) && value.get("plan").is_none() {
+    if value.get("refusal").is_some_and(|r| r.is_string())
+        && value.get("plan").is_none()
+        && value.get("goal").is_none()
+    {
         return true;
+    }
+    if let Some(goal) = value.get("goal") {
+        return serde_json::from_value::<Vec<String>>(goal.clone())
+            .is_ok_and(|texts| drom_planner::search::parse_goal(world, &texts).is_ok());
     }
     match serde_json::from_value::<Vec<PlanItem>>(value["plan"].clone()) {
         Ok(items) => world.validate(&items).is_ok(),

@@ -4,6 +4,7 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
+use drom_core::SceneFile;
 use drom_core::plan::PlanStep;
 use drom_planner::World;
 use drom_session::{Pipeline, Route, SessionError};
@@ -58,14 +59,15 @@ pub struct SystemOptions {
     pub planner_only: bool,
 }
 
-/// Runs every line through `pipeline` in `world`; `progress` hears of each line done.
+/// Runs every line through `pipeline` in its own scene (`base` with the cubes its
+/// `scene.cubes` lists); `progress` hears of each line done.
 ///
 /// A single-skill request is said when its skill can run ("set the battery down" to a
 /// robot holding the battery): it is judged in the world the shortest lead-up to its
 /// call leaves.
 pub fn system(
     pipeline: &Pipeline<'_>,
-    world: &World,
+    base: &SceneFile,
     lines: &[Labelled],
     options: SystemOptions,
     progress: &mut dyn FnMut(&SystemRecord),
@@ -79,11 +81,14 @@ pub fn system(
             Gold::Plans { .. } => "task",
             Gold::Ood => "ood",
         };
+        let scene = crate::tasks::line_scene(&line.record, base)
+            .map_err(|problem| SessionError::Planner(format!("line {}: {problem}", line.line)))?;
+        let world: World = pipeline.registry.world(&scene);
         let world = match (&line.gold, &gold) {
             (Gold::Skill { .. }, Some(plans)) => plans
                 .first()
                 .and_then(|plan| plan.first())
-                .and_then(|step| drom_planner::semantics::world_where_runnable(world, step))
+                .and_then(|step| drom_planner::semantics::world_where_runnable(&world, step))
                 .unwrap_or_else(|| world.clone()),
             _ => world.clone(),
         };

@@ -41,6 +41,26 @@ pub struct TaskCase {
     pub goal: Vec<Goal>,
 }
 
+/// `base` with only the cubes a line's `scene.cubes` lists (all of them when it lists
+/// none).
+pub fn line_scene(record: &serde_json::Value, base: &SceneFile) -> Result<SceneFile, String> {
+    let mut scene = base.clone();
+    if let Some(cubes) = record["scene"]["cubes"].as_array() {
+        let wanted: Vec<&str> = cubes.iter().filter_map(|c| c.as_str()).collect();
+        if let Some(id) = wanted
+            .iter()
+            .find(|id| base.scene.find(id).is_none_or(|o| o.kind != "cube"))
+        {
+            return Err(format!("cube `{id}` is not in the base scene"));
+        }
+        scene
+            .scene
+            .objects
+            .retain(|o| o.kind != "cube" || wanted.contains(&o.id.0.as_str()));
+    }
+    Ok(scene)
+}
+
 /// Lines of a planner file (`{"text", "scene": {"cubes"}, "plans", "task", "goal"}` or
 /// `{"text", "ood": true}`), each in `base` with only the cubes it lists.
 pub fn read_cases(path: &Path, base: &SceneFile) -> Result<Vec<TaskCase>, EvalError> {
@@ -57,20 +77,7 @@ pub fn read_cases(path: &Path, base: &SceneFile) -> Result<Vec<TaskCase>, EvalEr
             line,
             problem,
         };
-        let mut scene = base.clone();
-        if let Some(cubes) = record["scene"]["cubes"].as_array() {
-            let wanted: Vec<&str> = cubes.iter().filter_map(|c| c.as_str()).collect();
-            if let Some(id) = wanted
-                .iter()
-                .find(|id| base.scene.find(id).is_none_or(|o| o.kind != "cube"))
-            {
-                return Err(problem(format!("cube `{id}` is not in the base scene")));
-            }
-            scene
-                .scene
-                .objects
-                .retain(|o| o.kind != "cube" || wanted.contains(&o.id.0.as_str()));
-        }
+        let scene = line_scene(&record, base).map_err(problem)?;
         let (gold, task, goal) = match gold {
             Gold::Ood => (None, "ood".to_string(), Vec::new()),
             Gold::Plans { plans, task, goal } => (

@@ -264,7 +264,7 @@ const REQUESTING_QUESTIONS: [&str; 6] = [
 /// Why `text` asks about the world instead of for an action, if it does: it opens as a
 /// question ("is the drawer open?", "where is the battery?"). A robot must not move on
 /// a question even when its words are near a skill's.
-fn asks_rather_than_requests(text: &str) -> Option<String> {
+pub fn asks_rather_than_requests(text: &str) -> Option<String> {
     let lower = text.trim().to_lowercase();
     let first = lower
         .split(|c: char| c.is_whitespace() || c == ',')

@@ -46,7 +46,7 @@ pub use encoder::{
 };
 pub use error::LanguageError;
 pub use ground::{Grounded, NoSuchObject, ground, respell};
-pub use guard::{Classified, Guard, Guards, arguments, classify};
+pub use guard::{Classified, Guard, Guards, arguments, asks_rather_than_requests, classify};
 pub use model::{MiniLm, MiniLmConfig, Products};
 pub use probe::Probe;
 pub use skills::{embed_counter_examples, embed_requests, embed_utterances, router_for, words};

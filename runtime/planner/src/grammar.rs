@@ -123,7 +123,20 @@ const MAX_LOOP_BODY: usize = 3;
 
 impl StateMachine {
     fn build(world: &World, available: &[&SkillInfo], objects: Option<&[String]>) -> StateMachine {
-        let mut states: Vec<BTreeSet<Fact>> = vec![initial_state(world)];
+        // States keep only facts some skill requires to hold: those only ever required
+        // not to hold (`on`, `in_drawer`) would multiply the states past the cap, and the
+        // check after decoding still judges them.
+        let required: BTreeSet<&str> = available
+            .iter()
+            .flat_map(|s| s.requires.iter())
+            .filter(|l| !l.negated)
+            .map(|l| l.predicate.as_str())
+            .collect();
+        let project =
+            |state: &mut BTreeSet<Fact>| state.retain(|(p, _)| required.contains(p.as_str()));
+        let mut start = initial_state(world);
+        project(&mut start);
+        let mut states: Vec<BTreeSet<Fact>> = vec![start];
         let mut transitions: Vec<Vec<(String, usize)>> = Vec::new();
         let moves = |state: &BTreeSet<Fact>,
                      each: Option<&str>|
@@ -152,6 +165,7 @@ impl StateMachine {
                     }
                     let mut next = state.clone();
                     apply(world, skill, &step, &mut next);
+                    project(&mut next);
                     let text = step_rule(skill, object.as_deref().map(literal).as_deref());
                     out.push((step, text, next));
                 }
@@ -290,5 +304,114 @@ fn json_schema(world: &World) -> Value {
         refusal
     } else {
         json!({"anyOf": [plan, refusal]})
+    }
+}
+
+/// Most literals in a goal.
+pub const MAX_GOAL_LITERALS: usize = 8;
+
+/// The goal route's constraint: `{"goal": [literal, ...]}` or `{"refusal": text}`, the
+/// literals those the relaxation says some plan may reach
+/// ([`crate::search::reachable_literals`]: no `on(red, red)`). For a type a skill takes
+/// as a parameter, `objects` (the request's) restrict the ids; `all` (every object of the
+/// type) only when the request names none, as loops in the sequence grammar.
+pub fn goal_constraint(world: &World, objects: Option<&[String]>) -> Constraint {
+    let predicates = crate::search::vocabulary(world);
+    let loopable = world.loopable_kinds();
+    let named = objects.unwrap_or_default();
+    let kinds_of = |name: &str| -> Vec<Option<String>> {
+        predicates
+            .iter()
+            .find(|p| p.name == name)
+            .map(|p| p.kinds.clone())
+            .unwrap_or_default()
+    };
+    let reachable = crate::search::reachable_literals(world);
+    let allowed = |literal: &crate::search::GoalLiteral| {
+        let kinds = kinds_of(&literal.fact.0);
+        kinds.len() == literal.fact.1.len()
+            && literal
+                .fact
+                .1
+                .iter()
+                .zip(&kinds)
+                .all(|(id, kind)| match kind {
+                    Some(kind) if loopable.contains(kind) => named.contains(id),
+                    _ => true,
+                })
+    };
+    let mut texts: Vec<String> = reachable
+        .iter()
+        .filter(|l| allowed(l))
+        .map(crate::search::GoalLiteral::text)
+        .collect();
+    if named.is_empty() {
+        for predicate in &predicates {
+            let [Some(kind)] = predicate.kinds.as_slice() else {
+                continue;
+            };
+            if !loopable.contains(kind) {
+                continue;
+            }
+            let ids: Vec<String> = objects_of(world, kind);
+            for negated in [false, true] {
+                let every = !ids.is_empty()
+                    && ids.iter().all(|id| {
+                        reachable.iter().any(|l| {
+                            l.negated == negated
+                                && l.fact == (predicate.name.clone(), vec![id.clone()])
+                        })
+                    });
+                if every {
+                    let prefix = if negated { "not " } else { "" };
+                    texts.push(format!(
+                        "{prefix}{}({})",
+                        predicate.name,
+                        crate::search::ALL
+                    ));
+                }
+            }
+        }
+    }
+    let text = format!("\"\\\"\" [^\"\\\\\\x00-\\x1f]{{0,{MAX_TEXT_CHARS}}} \"\\\"\"");
+    let mut rules = vec![
+        format!("refusal ::= {} ws \":\" ws text", literal("refusal")),
+        format!("text ::= {text}"),
+        "ws ::= [ \\t\\n]{0,8}".to_string(),
+    ];
+    if texts.is_empty() {
+        rules.insert(0, "root ::= \"{\" ws refusal ws \"}\"".to_string());
+    } else {
+        rules.insert(0, "root ::= \"{\" ws (goal | refusal) ws \"}\"".to_string());
+        rules.push(format!(
+            "goal ::= {} ws \":\" ws \"[\" ws fact (ws \",\" ws fact){{0,{}}} ws \"]\"",
+            literal("goal"),
+            MAX_GOAL_LITERALS - 1
+        ));
+        let alternatives: Vec<String> = texts.iter().map(|t| literal(t)).collect();
+        rules.push(format!("fact ::= {}", alternatives.join(" | ")));
+    }
+    let refusal = json!({
+        "type": "object",
+        "properties": {"refusal": {"type": "string", "maxLength": MAX_TEXT_CHARS}},
+        "required": ["refusal"],
+        "additionalProperties": false
+    });
+    let json_schema = if texts.is_empty() {
+        refusal
+    } else {
+        json!({"anyOf": [
+            {
+                "type": "object",
+                "properties": {"goal": {"type": "array", "items": {"enum": texts}, "minItems": 1, "maxItems": MAX_GOAL_LITERALS}},
+                "required": ["goal"],
+                "additionalProperties": false
+            },
+            refusal
+        ]})
+    };
+    Constraint {
+        gbnf: rules.join("\n") + "\n",
+        json_schema,
     }
 }

@@ -1,5 +1,7 @@
-//! The planner: prompt → constrained completion → validation → symbolic check and
-//! completion → one retry with the reason → plan or refusal.
+//! The planner: prompt → constrained completion → one retry with the reason → plan or
+//! refusal. By default the model writes the goal ([`PlanMode::Goals`]) and the symbolic
+//! search finds the plan; [`PlanMode::Sequence`] keeps the model writing the steps,
+//! validated, checked and completed against the skills' semantics.
 
 use std::time::{Duration, Instant};
 
@@ -8,9 +10,43 @@ use serde::Deserialize;
 
 use crate::backend::{Backend, BackendError};
 use crate::grammar::constraint;
-use crate::prompt::{Example, examples, messages};
-use crate::semantics::{CheckedStep, complete};
+use crate::grammar::goal_constraint;
+use crate::prompt::{Example, examples, goal_examples, goal_messages, messages};
+use crate::search::{DEFAULT_NODE_LIMIT, parse_goal, search};
+use crate::semantics::{CheckedStep, complete, initial_state};
 use crate::world::World;
+
+/// What the language model writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PlanMode {
+    /// The goal, as facts over the scene; the plan comes from the search.
+    #[default]
+    Goals,
+    /// The sequence of calls (the paper's Appendix-B prompt).
+    Sequence,
+}
+
+impl PlanMode {
+    /// `goals` or `sequence`.
+    pub fn name(self) -> &'static str {
+        match self {
+            PlanMode::Goals => "goals",
+            PlanMode::Sequence => "sequence",
+        }
+    }
+}
+
+impl std::str::FromStr for PlanMode {
+    type Err = String;
+
+    fn from_str(text: &str) -> Result<PlanMode, String> {
+        match text {
+            "goals" => Ok(PlanMode::Goals),
+            "sequence" => Ok(PlanMode::Sequence),
+            other => Err(format!("`{other}`: plan from `goals` or `sequence`")),
+        }
+    }
+}
 
 /// A plan the planner stands behind.
 #[derive(Debug, Clone, PartialEq)]
@@ -21,6 +57,8 @@ pub struct AcceptedPlan {
     pub items: Vec<PlanItem>,
     /// The concrete steps in this scene, with any the semantics inserted.
     pub steps: Vec<CheckedStep>,
+    /// The goal the model wrote, ground (empty when it wrote the steps).
+    pub goal: Vec<String>,
 }
 
 impl AcceptedPlan {
@@ -59,6 +97,15 @@ pub struct Planned {
 
 #[derive(Deserialize)]
 #[serde(deny_unknown_fields)]
+struct RawGoal {
+    #[serde(default)]
+    goal: Option<Vec<String>>,
+    #[serde(default)]
+    refusal: Option<String>,
+}
+
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
 struct RawAnswer {
     #[serde(default)]
     thinking: String,
@@ -84,6 +131,10 @@ pub struct Planner {
     pub max_examples: usize,
     /// Seed of the sampled retry.
     pub seed: u32,
+    /// What the model writes: the goal (default) or the steps.
+    pub mode: PlanMode,
+    /// States the goal search expands before it gives up.
+    pub node_limit: usize,
 }
 
 impl Planner {
@@ -93,12 +144,17 @@ impl Planner {
             backend,
             max_examples: 12,
             seed: 0,
+            mode: PlanMode::default(),
+            node_limit: DEFAULT_NODE_LIMIT,
         }
     }
 
-    /// Who plans.
+    /// Who plans, and how.
     pub fn describe(&self) -> String {
-        self.backend.describe()
+        match self.mode {
+            PlanMode::Goals => format!("{} (goal + search)", self.backend.describe()),
+            PlanMode::Sequence => self.backend.describe(),
+        }
     }
 
     /// Plans `request` in `world`. A `guide` orders the few-shot examples by relevance
@@ -111,7 +167,10 @@ impl Planner {
         guide: Option<&dyn Guide>,
     ) -> Result<Planned, BackendError> {
         let started = Instant::now();
-        let all = examples(world);
+        let all = match self.mode {
+            PlanMode::Goals => goal_examples(world),
+            PlanMode::Sequence => examples(world),
+        };
         if let Some(reason) = guide.and_then(|g| g.out_of_scope(request, &all)) {
             return Ok(Planned {
                 decision: Decision::Refusal {
@@ -136,6 +195,9 @@ impl Planner {
             .collect();
         // Most relevant last: nearest the request, where small models look.
         shown.reverse();
+        if self.mode == PlanMode::Goals {
+            return self.plan_goal(request, world, &shown, &named, started, false);
+        }
         // A request that names no object gets none by guess: only loops over every object
         // of a type can take parameters then.
         let constraint = constraint(world, Some(&named));
@@ -186,6 +248,7 @@ impl Planner {
                                     thinking,
                                     items,
                                     steps,
+                                    goal: Vec::new(),
                                 }),
                                 outputs,
                                 latency: started.elapsed(),
@@ -215,4 +278,166 @@ impl Planner {
             backend: self.describe(),
         })
     }
+
+    /// Answers a question about the world ("is the drawer open?") from the scene's facts
+    /// instead of planning: the model reads the question as facts, which are looked up.
+    /// Nothing is planned either way; without the goal route the question is refused.
+    pub fn answer(
+        &self,
+        question: &str,
+        world: &World,
+        guide: Option<&dyn Guide>,
+    ) -> Result<Planned, BackendError> {
+        let started = Instant::now();
+        if self.mode == PlanMode::Sequence {
+            return Ok(Planned {
+                decision: Decision::Refusal {
+                    reason: "a question about the world, not a request for an action".to_string(),
+                    by_model: false,
+                },
+                outputs: Vec::new(),
+                latency: started.elapsed(),
+                backend: self.describe(),
+            });
+        }
+        let all = goal_examples(world);
+        let order: Vec<usize> = match guide {
+            Some(guide) => guide.rank(question, &all),
+            None => (0..all.len()).collect(),
+        };
+        let named = world.mentioned_objects(question).unwrap_or_default();
+        let mut shown: Vec<Example> = order
+            .into_iter()
+            .filter_map(|i| all.get(i).map(|e| e.retold_for(&named)))
+            .filter(|e| !e.answer.contains("\"refusal\""))
+            .take(self.max_examples)
+            .collect();
+        shown.reverse();
+        self.plan_goal(question, world, &shown, &named, started, true)
+    }
+
+    /// The goal route: the model writes the goal, the search finds the plan; for a
+    /// `question`, the goal's facts are looked up instead.
+    fn plan_goal(
+        &self,
+        request: &str,
+        world: &World,
+        shown: &[Example],
+        named: &[String],
+        started: Instant,
+        question: bool,
+    ) -> Result<Planned, BackendError> {
+        let constraint = goal_constraint(world, Some(named));
+        let mut conversation = goal_messages(world, shown, request);
+        for (role, text) in &conversation {
+            tracing::trace!(%role, %text, "goal prompt");
+        }
+        let mut outputs = Vec::new();
+        let mut last_problem = String::new();
+        let finish = |decision: Decision, outputs: Vec<String>| Planned {
+            decision,
+            outputs,
+            latency: started.elapsed(),
+            backend: self.describe(),
+        };
+        for attempt in 0..2 {
+            let sampling = (attempt > 0).then_some((0.7, self.seed));
+            let completion = self
+                .backend
+                .complete(&conversation, &constraint, sampling)?;
+            outputs.push(completion.text.clone());
+            let problem = match serde_json::from_str::<RawGoal>(&completion.text) {
+                Err(error) => format!("the answer is not the JSON asked for ({error})"),
+                Ok(RawGoal {
+                    refusal: Some(reason),
+                    goal: None,
+                }) => {
+                    let decision = Decision::Refusal {
+                        reason,
+                        by_model: true,
+                    };
+                    return Ok(finish(decision, outputs));
+                }
+                Ok(RawGoal {
+                    goal: Some(texts),
+                    refusal: None,
+                }) => match parse_goal(world, &texts) {
+                    Err(error) => format!("the goal does not fit this scene: {error}"),
+                    Ok(goal) if question => {
+                        let state = initial_state(world);
+                        let answers: Vec<String> = goal
+                            .literals
+                            .iter()
+                            .map(|l| {
+                                let verdict = if l.holds(&state) { "yes" } else { "no" };
+                                format!("{} ({verdict})", l.text())
+                            })
+                            .collect();
+                        let decision = Decision::Refusal {
+                            reason: format!(
+                                "a question about the world, not a task; by the scene's facts: {}",
+                                answers.join(", ")
+                            ),
+                            by_model: false,
+                        };
+                        return Ok(finish(decision, outputs));
+                    }
+                    Ok(goal) if !uncovered(&goal, named).is_empty() => format!(
+                        "the goal says nothing of {}, which the request names; write a goal over every object the request names",
+                        uncovered(&goal, named).join(", ")
+                    ),
+                    Ok(goal) if goal.holds(&initial_state(world)) => {
+                        let decision = Decision::Refusal {
+                            reason: format!(
+                                "nothing to do: {} already hold(s)",
+                                goal.texts().join(", ")
+                            ),
+                            by_model: false,
+                        };
+                        return Ok(finish(decision, outputs));
+                    }
+                    Ok(goal) => match search(world, &goal, self.node_limit) {
+                        Ok(found) => {
+                            let texts = goal.texts();
+                            let decision = Decision::Plan(AcceptedPlan {
+                                thinking: format!("goal: {}", texts.join(", ")),
+                                items: found.steps.iter().cloned().map(PlanItem::Step).collect(),
+                                steps: found
+                                    .steps
+                                    .into_iter()
+                                    .map(|step| CheckedStep { step, added: None })
+                                    .collect(),
+                                goal: texts,
+                            });
+                            return Ok(finish(decision, outputs));
+                        }
+                        Err(failure) => failure.to_string(),
+                    },
+                },
+                Ok(_) => "give either a goal or a refusal, not both".to_string(),
+            };
+            tracing::debug!(attempt, %problem, "goal rejected");
+            last_problem = problem.clone();
+            conversation.push(("assistant".to_string(), completion.text));
+            conversation.push((
+                "user".to_string(),
+                format!("That goal was rejected: {problem}. Answer the query again with a corrected goal, or refuse."),
+            ));
+        }
+        let decision = Decision::Refusal {
+            reason: last_problem,
+            by_model: false,
+        };
+        Ok(finish(decision, outputs))
+    }
+}
+
+/// The objects the request names that no literal of `goal` mentions: "put red and blue
+/// in the drawer" answered with `in_drawer(red)` alone leaves `blue`.
+fn uncovered(goal: &crate::search::Goal, named: &[String]) -> Vec<String> {
+    named
+        .iter()
+        .filter(|id| !goal.literals.iter().any(|l| l.fact.1.contains(id)))
+        .cloned()
+        .collect()
 }

@@ -28,7 +28,8 @@ pub struct Example {
     pub query: String,
     /// The expected JSON answer, one line.
     pub answer: String,
-    /// The object ids its plan names, in order of first use.
+    /// The object ids its plan names, in the order its query names them (those it does
+    /// not name last, in order of first use).
     pub objects: Vec<String>,
 }
 
@@ -98,6 +99,20 @@ pub fn examples(world: &World) -> Vec<Example> {
                         }
                     }
                 }
+                // In the order the query names them, as a request's are read: "yellow at
+                // the bottom, then red" maps onto the request's objects by position.
+                let words: Vec<String> = example
+                    .query
+                    .to_lowercase()
+                    .split(|c: char| !c.is_alphanumeric() && c != '_')
+                    .map(str::to_string)
+                    .collect();
+                objects.sort_by_key(|id| {
+                    words
+                        .iter()
+                        .position(|w| w == &id.to_lowercase())
+                        .unwrap_or(usize::MAX)
+                });
                 out.push(Example {
                     query: example.query.clone(),
                     answer: answer_json(example),
@@ -176,6 +191,131 @@ pub fn messages(world: &World, examples: &[Example], request: &str) -> Vec<(Stri
     system.push_str(
         "\nA request that none of your actions, alone or in sequence, can do is refused: answer {\"thinking\": \"...\", \"refusal\": \"why\"}.\nAnswer with one JSON object and nothing else: first a short \"thinking\", then the \"plan\".",
     );
+    let mut user = String::from("These are a few examples:\n\n");
+    for example in examples {
+        user.push_str(&format!("Query: {}\n{}\n\n", example.query, example.answer));
+    }
+    user.push_str(&format!("Query: {request}\n"));
+    vec![("system".to_string(), system), ("user".to_string(), user)]
+}
+
+/// Every example usable in `world` for the goal route: each skill example whose plan
+/// runs here, answered with the smallest goal that makes the search reproduce its plan
+/// ([`crate::search::goal_of_plan`]), then the built-in refusals.
+pub fn goal_examples(world: &World) -> Vec<Example> {
+    let mut out: Vec<Example> = Vec::new();
+    for example in examples(world) {
+        if example.answer.contains("\"refusal\"") {
+            let refusal = serde_json::from_str::<serde_json::Value>(&example.answer)
+                .ok()
+                .and_then(|v| v["refusal"].as_str().map(str::to_string))
+                .unwrap_or_default();
+            out.push(Example {
+                answer: serde_json::json!({ "refusal": refusal }).to_string(),
+                ..example
+            });
+            continue;
+        }
+        let Some(plan) = world
+            .skills
+            .iter()
+            .flat_map(|s| &s.examples)
+            .find(|e| e.query == example.query)
+        else {
+            continue;
+        };
+        // The example's own objects, where this scene lacks them: its goal is read in a
+        // world that has them, as the sequence route shows its plan as written.
+        let own = with_objects(world, &plan.plan);
+        let Ok(steps) = own.validate(&plan.plan) else {
+            continue;
+        };
+        let Some(goal) = crate::search::goal_of_plan(&own, &steps) else {
+            continue;
+        };
+        let literals = crate::search::compress(&own, &goal);
+        out.push(Example {
+            answer: goal_answer(&literals),
+            ..example
+        });
+    }
+    out
+}
+
+/// `world` with a stand-in for each object `items` name that its scene lacks: a copy of
+/// an object of the type the call's parameter takes, under the named id.
+fn with_objects(world: &World, items: &[PlanItem]) -> World {
+    let mut out = world.clone();
+    for item in items {
+        let steps = match item {
+            PlanItem::Step(step) => std::slice::from_ref(step),
+            PlanItem::ForEach { body, .. } => body.as_slice(),
+        };
+        for step in steps {
+            let Some(id) = step.object.as_deref().filter(|id| *id != EACH) else {
+                continue;
+            };
+            if out.scene.find(id).is_some() {
+                continue;
+            }
+            let kind = world
+                .skill(&step.action)
+                .and_then(|s| s.signature.params.first())
+                .map(|(_, kind)| kind.clone());
+            let Some(template) = kind.and_then(|k| out.scene.of_kind(&k).next().cloned()) else {
+                continue;
+            };
+            let mut stand_in = template;
+            stand_in.id = drom_core::ObjectId(id.to_string());
+            out.scene.objects.push(stand_in);
+        }
+    }
+    out
+}
+
+fn goal_answer(literals: &[String]) -> String {
+    let quoted: Vec<String> = literals
+        .iter()
+        .map(|l| serde_json::to_string(l).unwrap_or_default())
+        .collect();
+    format!("{{\"goal\": [{}]}}", quoted.join(", "))
+}
+
+/// System and user messages for the goal route: the facts the skills change, the
+/// objects, the examples, the request.
+pub fn goal_messages(world: &World, examples: &[Example], request: &str) -> Vec<(String, String)> {
+    let describe = |id: &str| {
+        world
+            .skill(id)
+            .map(|s| s.signature.description.clone())
+            .unwrap_or_default()
+    };
+    let mut system = String::from(
+        "You are a robotic arm. For the request of the person working with you, write the goal: the facts that must be true when it is done. A planner finds the actions.\n\nThese are the facts, with the actions that change them:\n",
+    );
+    for predicate in crate::search::vocabulary(world) {
+        let mut line = format!("{}:", predicate.signature());
+        for id in &predicate.made_by {
+            line.push_str(&format!(" made true by {id} ({})", describe(id)));
+        }
+        if !predicate.unmade_by.is_empty() {
+            line.push_str(&format!(
+                " made false by {}",
+                predicate.unmade_by.join(", ")
+            ));
+        }
+        system.push_str(&line);
+        system.push('\n');
+    }
+    system.push_str("\nThese are the objects in the scene:\n");
+    for object in &world.scene.objects {
+        system.push_str(&format!("\"{}\" ({})\n", object.id, object.kind));
+    }
+    system.push_str(&format!(
+        "\nWrite \"not fact\" for a fact that must be false at the end, and \"{}\" for every object of a type, as in in_drawer({}).\nA request that no goal over these facts says (a question, an object the scene does not have, something these actions cannot do) is refused: answer {{\"refusal\": \"why\"}}.\nAnswer with one JSON object and nothing else: {{\"goal\": [...]}} or {{\"refusal\": \"...\"}}.",
+        crate::search::ALL,
+        crate::search::ALL
+    ));
     let mut user = String::from("These are a few examples:\n\n");
     for example in examples {
         user.push_str(&format!("Query: {}\n{}\n\n", example.query, example.answer));

@@ -1,15 +1,18 @@
 //! Plans checked against the skills' `requires` / `effects`, and completed where a chain
 //! of parameterless skills supplies what is missing.
 
-use std::collections::{BTreeSet, VecDeque};
+use std::collections::{BTreeMap, BTreeSet, VecDeque};
 
 use drom_core::plan::PlanStep;
 use drom_core::semantics::{Literal, LiteralArg};
 
 use crate::world::{SkillInfo, World};
 
-/// A ground fact: predicate and object id (or none).
-pub type Fact = (String, Option<String>);
+/// A ground fact: predicate and object ids (none for a proposition).
+pub type Fact = (String, Vec<String>);
+
+/// Variables of one call, bound by its positive `requires` (`?held` → `red`).
+pub(crate) type Binding = BTreeMap<String, String>;
 
 /// A requirement of a step that does not hold when the step would run.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -32,20 +35,28 @@ pub struct CheckedStep {
     pub added: Option<String>,
 }
 
+/// Parses a ground fact as scene files and goals write it: `hand_empty`, `on(red, blue)`.
+pub fn parse_fact(text: &str) -> Option<(bool, Fact)> {
+    let literal = Literal::parse(text, &[]).ok()?;
+    let args = literal
+        .args
+        .iter()
+        .map(|arg| match arg {
+            LiteralArg::Id(id) => Some(id.clone()),
+            _ => None,
+        })
+        .collect::<Option<Vec<_>>>()?;
+    Some((literal.negated, (literal.predicate, args)))
+}
+
 /// The facts at the start, from the scene's `facts` (`hand_empty`, `drawer_open`).
 pub fn initial_state(world: &World) -> BTreeSet<Fact> {
     world
         .facts
         .iter()
-        .filter_map(|text| Literal::parse(text, &[]).ok())
-        .filter(|literal| !literal.negated)
-        .map(|literal| {
-            let arg = match literal.arg {
-                Some(LiteralArg::Id(id)) => Some(id),
-                _ => None,
-            };
-            (literal.predicate, arg)
-        })
+        .filter_map(|text| parse_fact(text))
+        .filter(|(negated, _)| !negated)
+        .map(|(_, fact)| fact)
         .collect()
 }
 
@@ -65,70 +76,174 @@ fn bind(world: &World, skill: &SkillInfo, step: &PlanStep, slot: usize) -> Optio
     world.scene.of_kind(kind).next().map(|o| o.id.0.clone())
 }
 
-enum Ground {
-    Exact(Fact),
-    AnyOf(String),
+/// A literal with what the call binds filled in; `None` matches any object.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub(crate) struct Pattern {
+    pub(crate) predicate: String,
+    pub(crate) args: Vec<Option<String>>,
 }
 
-fn ground(world: &World, skill: &SkillInfo, step: &PlanStep, literal: &Literal) -> Ground {
-    let predicate = literal.predicate.clone();
-    match &literal.arg {
-        None => Ground::Exact((predicate, None)),
-        Some(LiteralArg::Any) => Ground::AnyOf(predicate),
-        Some(LiteralArg::Id(id)) => Ground::Exact((predicate, Some(id.clone()))),
-        Some(LiteralArg::Slot(slot)) => match bind(world, skill, step, *slot) {
-            Some(id) => Ground::Exact((predicate, Some(id))),
-            None => Ground::AnyOf(predicate),
-        },
+impl Pattern {
+    pub(crate) fn matches_fact(&self, (predicate, args): &Fact) -> bool {
+        *predicate == self.predicate
+            && args.len() == self.args.len()
+            && self
+                .args
+                .iter()
+                .zip(args)
+                .all(|(want, have)| want.as_ref().is_none_or(|w| w == have))
+    }
+
+    pub(crate) fn ground_fact(&self) -> Option<Fact> {
+        let args = self.args.iter().cloned().collect::<Option<Vec<_>>>()?;
+        Some((self.predicate.clone(), args))
     }
 }
 
-fn holds(state: &BTreeSet<Fact>, ground: &Ground) -> bool {
-    match ground {
-        Ground::Exact(fact) => state.contains(fact),
-        Ground::AnyOf(predicate) => state.iter().any(|(p, _)| p == predicate),
+pub(crate) fn pattern(
+    world: &World,
+    skill: &SkillInfo,
+    step: &PlanStep,
+    binding: &Binding,
+    literal: &Literal,
+) -> Pattern {
+    let args = literal
+        .args
+        .iter()
+        .map(|arg| match arg {
+            LiteralArg::Any => None,
+            LiteralArg::Id(id) => Some(id.clone()),
+            LiteralArg::Var(name) => binding.get(name).cloned(),
+            LiteralArg::Slot(slot) => bind(world, skill, step, *slot),
+        })
+        .collect();
+    Pattern {
+        predicate: literal.predicate.clone(),
+        args,
     }
 }
 
-fn describe(ground: &Ground, negated: bool) -> String {
-    let text = match ground {
-        Ground::Exact((p, None)) => p.clone(),
-        Ground::Exact((p, Some(id))) => format!("{p}({id})"),
-        Ground::AnyOf(p) => format!("{p}(_)"),
-    };
+fn holds(state: &BTreeSet<Fact>, pattern: &Pattern) -> bool {
+    state.iter().any(|fact| pattern.matches_fact(fact))
+}
+
+fn describe(pattern: &Pattern, negated: bool) -> String {
+    let mut text = pattern.predicate.clone();
+    if !pattern.args.is_empty() {
+        let args: Vec<&str> = pattern
+            .args
+            .iter()
+            .map(|a| a.as_deref().unwrap_or("_"))
+            .collect();
+        text = format!("{text}({})", args.join(", "));
+    }
     if negated { format!("not {text}") } else { text }
 }
 
-/// The first unmet requirement of `step` in `state`.
+/// Every way the call's variables can be bound in `state`: each positive `requires`
+/// literal with a variable, in order, matched against the facts. One empty binding for
+/// a skill without variables; none when a variable cannot be bound.
+pub(crate) fn bindings(
+    world: &World,
+    skill: &SkillInfo,
+    step: &PlanStep,
+    state: &BTreeSet<Fact>,
+) -> Vec<Binding> {
+    let mut partial = vec![Binding::new()];
+    for literal in skill.requires.iter().filter(|l| !l.negated) {
+        if literal.variables().next().is_none() {
+            continue;
+        }
+        let mut extended = Vec::new();
+        for binding in &partial {
+            let wanted = pattern(world, skill, step, binding, literal);
+            for fact in state.iter().filter(|fact| wanted.matches_fact(fact)) {
+                let mut more = binding.clone();
+                for (arg, value) in literal.args.iter().zip(&fact.1) {
+                    if let LiteralArg::Var(name) = arg {
+                        more.entry(name.clone()).or_insert_with(|| value.clone());
+                    }
+                }
+                if !extended.contains(&more) {
+                    extended.push(more);
+                }
+            }
+        }
+        partial = extended;
+    }
+    partial
+}
+
+fn first_unmet_with(
+    world: &World,
+    skill: &SkillInfo,
+    step: &PlanStep,
+    binding: &Binding,
+    state: &BTreeSet<Fact>,
+) -> Option<(Literal, String)> {
+    skill.requires.iter().find_map(|literal| {
+        let wanted = pattern(world, skill, step, binding, literal);
+        (holds(state, &wanted) == literal.negated)
+            .then(|| (literal.clone(), describe(&wanted, literal.negated)))
+    })
+}
+
+/// The first binding under which every requirement of `step` holds in `state`.
+pub(crate) fn runnable_binding(
+    world: &World,
+    skill: &SkillInfo,
+    step: &PlanStep,
+    state: &BTreeSet<Fact>,
+) -> Option<Binding> {
+    bindings(world, skill, step, state)
+        .into_iter()
+        .find(|b| first_unmet_with(world, skill, step, b, state).is_none())
+}
+
+/// The first unmet requirement of `step` in `state`, `None` when it can run.
 pub(crate) fn first_unmet(
     world: &World,
     skill: &SkillInfo,
     step: &PlanStep,
     state: &BTreeSet<Fact>,
 ) -> Option<(Literal, String)> {
-    skill.requires.iter().find_map(|literal| {
-        let ground = ground(world, skill, step, literal);
-        (holds(state, &ground) == literal.negated)
-            .then(|| (literal.clone(), describe(&ground, literal.negated)))
-    })
+    if runnable_binding(world, skill, step, state).is_some() {
+        return None;
+    }
+    let binding = bindings(world, skill, step, state)
+        .into_iter()
+        .next()
+        .unwrap_or_default();
+    first_unmet_with(world, skill, step, &binding, state)
 }
 
-pub(crate) fn apply(world: &World, skill: &SkillInfo, step: &PlanStep, state: &mut BTreeSet<Fact>) {
+pub(crate) fn apply_with(
+    world: &World,
+    skill: &SkillInfo,
+    step: &PlanStep,
+    binding: &Binding,
+    state: &mut BTreeSet<Fact>,
+) {
     for literal in &skill.effects {
-        let ground = ground(world, skill, step, literal);
-        match (literal.negated, ground) {
-            (true, Ground::Exact(fact)) => {
-                state.remove(&fact);
-            }
-            (true, Ground::AnyOf(predicate)) => state.retain(|(p, _)| *p != predicate),
-            (false, Ground::Exact(fact)) => {
-                state.insert(fact);
-            }
-            (false, Ground::AnyOf(predicate)) => {
-                state.insert((predicate, None));
-            }
+        let target = pattern(world, skill, step, binding, literal);
+        if literal.negated {
+            state.retain(|fact| !target.matches_fact(fact));
+        } else {
+            let args = target
+                .args
+                .iter()
+                .map(|a| a.clone().unwrap_or_else(|| "_".to_string()))
+                .collect();
+            state.insert((target.predicate, args));
         }
     }
+}
+
+/// Applies `step`'s effects under its first runnable binding (or none, when it cannot
+/// run: the unbound variables then match anything).
+pub(crate) fn apply(world: &World, skill: &SkillInfo, step: &PlanStep, state: &mut BTreeSet<Fact>) {
+    let binding = runnable_binding(world, skill, step, state).unwrap_or_default();
+    apply_with(world, skill, step, &binding, state);
 }
 
 /// Runs the plan symbolically: the state before each step, then the state after the
@@ -177,11 +292,12 @@ pub fn state_after(world: &World, steps: &[PlanStep]) -> Result<BTreeSet<Fact>, 
     simulate(world, steps).1
 }
 
-/// A fact as a scene file writes it: `hand_empty`, `holding(red)`.
-pub fn fact_text((predicate, arg): &Fact) -> String {
-    match arg {
-        Some(id) => format!("{predicate}({id})"),
-        None => predicate.clone(),
+/// A fact as a scene file writes it: `hand_empty`, `on(red, blue)`.
+pub fn fact_text((predicate, args): &Fact) -> String {
+    if args.is_empty() {
+        predicate.clone()
+    } else {
+        format!("{predicate}({})", args.join(", "))
     }
 }
 
@@ -219,7 +335,11 @@ pub fn complete(world: &World, steps: &[PlanStep]) -> Result<Vec<CheckedStep>, U
         if literal.negated {
             return Err(unmet);
         }
-        let target = ground(world, skill, &plain[index], &literal);
+        let binding = bindings(world, skill, &plain[index], &before[index])
+            .into_iter()
+            .next()
+            .unwrap_or_default();
+        let target = pattern(world, skill, &plain[index], &binding, &literal);
         let mut fixed = None;
         for at in (0..=index).rev() {
             let Some(chain) = achieve(world, &helpers, &before[at], &target) else {
@@ -267,7 +387,7 @@ fn achieve(
     world: &World,
     helpers: &[&SkillInfo],
     start: &BTreeSet<Fact>,
-    target: &Ground,
+    target: &Pattern,
 ) -> Option<Vec<String>> {
     let mut queue = VecDeque::from([(start.clone(), Vec::<String>::new())]);
     while let Some((state, chain)) = queue.pop_front() {

@@ -13,7 +13,7 @@ use drom_core::skill::SkillSpec;
 use drom_planner::compile::{Body, Header, plan_of_script, to_script};
 use drom_planner::grammar::constraint;
 use drom_planner::semantics::{check, complete};
-use drom_planner::{Backend, Decision, Embedded, OpenAiHttp, Planner, World};
+use drom_planner::{Backend, Decision, Embedded, OpenAiHttp, PlanMode, Planner, World};
 use drom_script::{DryRun, ScriptHost, SkillSignature};
 
 fn root() -> PathBuf {
@@ -300,7 +300,8 @@ fn the_http_backend_speaks_openai_chat_completions_with_a_json_schema() {
         retries: 2,
     };
     assert!(backend.describe().contains("gpt-oss-120b"));
-    let planner = Planner::new(Box::new(backend));
+    let mut planner = Planner::new(Box::new(backend));
+    planner.mode = PlanMode::Sequence;
     let world = world("table.yaml");
     let planned = planner
         .plan("stack the red cube on the blue one", &world, None)
@@ -330,6 +331,58 @@ fn the_http_backend_speaks_openai_chat_completions_with_a_json_schema() {
     assert!(schema.contains("\"purple\"") && !schema.contains("\"battery\""));
 }
 
+fn http_planner(answer: &'static str) -> (Planner, std::sync::mpsc::Receiver<serde_json::Value>) {
+    let (url, bodies) = fake_openai_server(answer);
+    let backend = OpenAiHttp {
+        base_url: url,
+        model: "gpt-oss-120b".into(),
+        api_key: Some("test-key".into()),
+        timeout: Duration::from_secs(10),
+        retries: 2,
+    };
+    (Planner::new(Box::new(backend)), bodies)
+}
+
+#[test]
+fn a_goal_from_the_model_is_planned_by_the_search() {
+    let (planner, bodies) = http_planner(r#"{"goal": ["on(red, blue)"]}"#);
+    let world = world("table.yaml");
+    let planned = planner
+        .plan("stack the red cube on the blue one", &world, None)
+        .unwrap();
+    let Decision::Plan(plan) = planned.decision else {
+        panic!("{planned:?}")
+    };
+    assert_eq!(plan.goal, ["on(red, blue)"]);
+    assert_eq!(
+        plan.plain_steps(),
+        [
+            step("pick_cube", Some("red")),
+            step("stack_cube", Some("blue"))
+        ]
+    );
+    let first = bodies.recv().unwrap();
+    let schema = first["response_format"]["json_schema"]["schema"].to_string();
+    // The request's cubes only, and only literals some plan can reach.
+    assert!(schema.contains("on(red, blue)") && !schema.contains("on(red, red)"));
+    assert!(!schema.contains("green"));
+}
+
+#[test]
+fn a_goal_that_leaves_out_a_named_object_is_asked_again_then_refused() {
+    let (planner, _bodies) = http_planner(r#"{"goal": ["in_drawer(red)"]}"#);
+    let world = world("table.yaml");
+    let planned = planner
+        .plan("put the red and the blue cube in the drawer", &world, None)
+        .unwrap();
+    assert_eq!(planned.outputs.len(), 2, "one retry");
+    let Decision::Refusal { reason, by_model } = planned.decision else {
+        panic!("{planned:?}")
+    };
+    assert!(!by_model);
+    assert!(reason.contains("blue"), "{reason}");
+}
+
 fn embedded_model() -> PathBuf {
     if let Ok(path) = std::env::var("DROM_LLM_MODEL") {
         return PathBuf::from(path);
@@ -346,7 +399,8 @@ fn embedded_model() -> PathBuf {
 fn the_embedded_model_plans_and_cannot_name_absent_objects() {
     let backend =
         Embedded::load(&embedded_model()).expect("./run.sh test installs the bundled model");
-    let planner = Planner::new(Box::new(backend));
+    let mut planner = Planner::new(Box::new(backend));
+    planner.mode = PlanMode::Sequence;
     let world = world("table.yaml");
 
     // A stack request: a valid plan whose script checks and dry-runs.
@@ -393,6 +447,21 @@ fn the_embedded_model_plans_and_cannot_name_absent_objects() {
             .collect();
         assert!(!objects.contains(&"purple"), "{output}");
     }
+
+    // The goal route on the same model: a goal the search turns into a runnable plan.
+    planner.mode = PlanMode::Goals;
+    let world = World::new(
+        &specs(),
+        &SceneFile::load(&root().join("scenes/table.yaml")).unwrap(),
+    );
+    let planned = planner
+        .plan("stack the red cube on the blue one", &world, None)
+        .unwrap();
+    let Decision::Plan(plan) = &planned.decision else {
+        panic!("{planned:?}")
+    };
+    assert!(!plan.goal.is_empty());
+    assert!(check(&world, &plan.plain_steps()).is_ok());
 }
 
 #[test]

@@ -34,6 +34,7 @@
 //! let planner = LazyPlanner::new(PlannerOptions {
 //!     choice: PlannerChoice::Embedded { path: home.llm_file() },
 //!     examples: 6,
+//!     mode: Default::default(),
 //! });
 //! let pipeline = Pipeline { registry: &registry, language: &language, planner: &planner };
 //! let scene = drom_core::SceneFile::load("scenes/table.yaml".as_ref()).unwrap();

@@ -189,6 +189,8 @@ pub struct PlannerOptions {
     pub choice: PlannerChoice,
     /// Few-shot examples in the prompt, the most similar to the request first.
     pub examples: usize,
+    /// What the model writes: the goal (the search plans) or the steps.
+    pub mode: drom_planner::PlanMode,
 }
 
 impl PlannerChoice {
@@ -226,6 +228,7 @@ impl PlannerOptions {
         };
         let mut planner = Planner::new(backend);
         planner.max_examples = self.examples;
+        planner.mode = self.mode;
         Ok(planner)
     }
 }
@@ -420,9 +423,20 @@ impl Pipeline<'_> {
             });
             return Ok(scripted);
         }
-        let planned = self
-            .planner
-            .with(|planner| planner.plan(text, world, Some(self.language)))??;
+        // A question about the world is answered from its facts, never planned.
+        let asks = !self
+            .language
+            .guards
+            .disabled
+            .contains(&drom_language::Guard::Question)
+            && drom_language::asks_rather_than_requests(text).is_some();
+        let planned = self.planner.with(|planner| {
+            if asks {
+                planner.answer(text, world, Some(self.language))
+            } else {
+                planner.plan(text, world, Some(self.language))
+            }
+        })??;
         scripted.planner = Some(planned.backend.clone());
         match &planned.decision {
             Decision::Plan(plan) => {

@@ -42,6 +42,7 @@ fn requests_route_to_one_call_or_to_the_planner_with_the_reason() {
             path: cache.path().join("no-such-model.gguf"),
         },
         examples: 6,
+        mode: Default::default(),
     });
     let pipeline = Pipeline {
         registry: &registry,

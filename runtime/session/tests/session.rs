@@ -126,6 +126,7 @@ fn a_session_reloads_skills_and_scripts_without_a_restart() {
                 path: installed.llm_file(),
             },
             examples: 6,
+            mode: Default::default(),
         },
         fine_tune: FineTuneConfig {
             budget: Duration::from_secs(10),

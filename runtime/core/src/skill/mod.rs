@@ -309,7 +309,8 @@ pub struct Skill {
     /// SHA-256 of the folder's content.
     pub content_hash: String,
     /// SHA-256 of what its trajectories are made from: the folder without its wording
-    /// ([`LANGUAGE_FILES`]). A dataset or a checkpoint built from an equal motion hash is
+    /// ([`LANGUAGE_FILES`]) and without what only the planner reads ([`PLANNER_KEYS`],
+    /// comments). A dataset or a checkpoint built from an equal motion hash is
     /// current; edited utterances only re-embed the skill's requests.
     pub motion_hash: String,
 }
@@ -317,6 +318,43 @@ pub struct Skill {
 /// The files of a skill folder that hold only its wording for the router: changing them
 /// changes neither its datasets nor what a checkpoint learned of it.
 pub const LANGUAGE_FILES: [&str; 2] = ["utterances.txt", COUNTER_EXAMPLES_FILE];
+
+/// The keys of `skill.yaml` only the planner reads: changing them changes no trajectory.
+pub const PLANNER_KEYS: [&str; 3] = ["requires", "effects", "planner"];
+
+/// `skill.yaml` as the motion sees it: without the [`PLANNER_KEYS`] blocks, comment lines
+/// and blank lines.
+pub fn motion_text(text: &str) -> String {
+    let mut out = String::new();
+    let mut skipping = false;
+    for line in text.lines() {
+        let trimmed = line.trim_start();
+        if trimmed.is_empty() || trimmed.starts_with('#') {
+            continue;
+        }
+        if !line.starts_with([' ', '\t', '-']) {
+            skipping = PLANNER_KEYS.iter().any(|key| {
+                line.strip_prefix(key)
+                    .is_some_and(|rest| rest.starts_with(':'))
+            });
+        }
+        if !skipping {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    out
+}
+
+/// The skill's motion hash: every file but the wording files and `skill.yaml`, and
+/// `skill.yaml`'s [`motion_text`].
+fn motion_hash(folder: &Path, skill_yaml: &str) -> Result<String, Error> {
+    let mut skipped = LANGUAGE_FILES.to_vec();
+    skipped.push("skill.yaml");
+    let rest = crate::hash::hash_dir_except(folder, &skipped)?;
+    let yaml = crate::hash::hash_bytes(motion_text(skill_yaml).as_bytes());
+    Ok(crate::hash::hash_bytes(format!("{rest}|{yaml}").as_bytes()))
+}
 
 /// A folder that failed to load.
 #[derive(Debug)]
@@ -396,7 +434,7 @@ pub fn load_skill(folder: &Path, robots: &RobotSet) -> Result<Skill, Error> {
     let utterances = load_utterances(&folder.join("utterances.txt"))?;
     let counter_examples = load_counter_examples(&folder.join(COUNTER_EXAMPLES_FILE))?;
     let content_hash = crate::hash::hash_dir(folder)?;
-    let motion_hash = crate::hash::hash_dir_except(folder, &LANGUAGE_FILES)?;
+    let motion_hash = motion_hash(folder, &text)?;
     Ok(Skill {
         spec,
         demos,

@@ -122,7 +122,7 @@ pub(super) fn validate_spec(
                             format!("{field}[{index}]"),
                         ),
                         format!(
-                            "a literal `name`, `name(slot)` or `not ...` over the slots ({})",
+                            "a literal `name`, `name(slot, ...)` or `not ...` over the slots ({}), `_` or a `?variable`",
                             slot_names.join(", ")
                         ),
                         why,
@@ -175,6 +175,30 @@ pub(super) fn validate_spec(
     }
     let requires = parse_literals("requires", &file.requires)?;
     let effects = parse_literals("effects", &file.effects)?;
+    let bound: Vec<&str> = requires
+        .iter()
+        .filter(|literal| !literal.negated)
+        .flat_map(|literal| literal.variables())
+        .collect();
+    for (field, literals) in [("requires", &requires), ("effects", &effects)] {
+        for (index, literal) in literals.iter().enumerate() {
+            let field_is_positive_requires = field == "requires" && !literal.negated;
+            if let Some(free) = literal
+                .variables()
+                .find(|name| !field_is_positive_requires && !bound.contains(name))
+            {
+                return Err(Error::invalid(
+                    Location::at(
+                        path,
+                        field_location(path, text, &[], field).line,
+                        format!("{field}[{index}]"),
+                    ),
+                    "every `?variable` bound by a positive `requires` literal",
+                    format!("`?{free}` appears in no positive `requires` literal"),
+                ));
+            }
+        }
+    }
     let spec = SkillSpec {
         id: SkillId(file.id),
         robot: file.robot,
