@@ -165,6 +165,22 @@ fn classify_refuses_an_unknown_guard_and_names_the_known_ones() {
 }
 
 #[test]
+fn plan_refuses_an_unknown_plan_mode_and_names_the_two() {
+    let home = tempfile::tempdir().unwrap();
+    let out = drom(
+        home.path(),
+        &root().join("skills"),
+        &["plan", "stack red on blue", "--plan-from", "steps"],
+    );
+    assert!(!out.status.success());
+    let err = text(&out.stderr);
+    assert!(
+        err.contains("--plan-from") && err.contains("`steps`: plan from `goals` or `sequence`"),
+        "{err}"
+    );
+}
+
+#[test]
 fn augment_refuses_an_unknown_skill_by_name() {
     let home = tempfile::tempdir().unwrap();
     let out = drom(

@@ -45,6 +45,16 @@ fn literal(text: &str) -> String {
     )
 }
 
+/// The rules both grammars share: `refusal`, a short JSON string `text`, whitespace `ws`.
+fn text_rules() -> Vec<String> {
+    let text = format!("\"\\\"\" [^\"\\\\\\x00-\\x1f]{{0,{MAX_TEXT_CHARS}}} \"\\\"\"");
+    vec![
+        format!("refusal ::= {} ws \":\" ws text", literal("refusal")),
+        format!("text ::= {text}"),
+        "ws ::= [ \\t\\n]{0,8}".to_string(),
+    ]
+}
+
 fn objects_of(world: &World, kind: &str) -> Vec<String> {
     world.scene.of_kind(kind).map(|o| o.id.0.clone()).collect()
 }
@@ -71,16 +81,11 @@ fn step_rule(skill: &SkillInfo, object_rule: Option<&str>) -> String {
 /// when `None`); loops only when no object is named.
 fn gbnf(world: &World, objects: Option<&[String]>) -> String {
     let available = world.available();
-    let text = format!("\"\\\"\" [^\"\\\\\\x00-\\x1f]{{0,{MAX_TEXT_CHARS}}} \"\\\"\"");
     let head = format!(
         "\"{{\" ws {} ws \":\" ws text ws \",\" ws",
         literal("thinking")
     );
-    let mut rules = vec![
-        format!("refusal ::= {} ws \":\" ws text", literal("refusal")),
-        format!("text ::= {text}"),
-        "ws ::= [ \\t\\n]{0,8}".to_string(),
-    ];
+    let mut rules = text_rules();
     let machine = StateMachine::build(world, &available, objects);
     if machine.transitions.first().is_none_or(|t| t.is_empty()) {
         rules.insert(0, format!("root ::= {head} refusal ws \"}}\""));
@@ -373,12 +378,7 @@ pub fn goal_constraint(world: &World, objects: Option<&[String]>) -> Constraint 
             }
         }
     }
-    let text = format!("\"\\\"\" [^\"\\\\\\x00-\\x1f]{{0,{MAX_TEXT_CHARS}}} \"\\\"\"");
-    let mut rules = vec![
-        format!("refusal ::= {} ws \":\" ws text", literal("refusal")),
-        format!("text ::= {text}"),
-        "ws ::= [ \\t\\n]{0,8}".to_string(),
-    ];
+    let mut rules = text_rules();
     if texts.is_empty() {
         rules.insert(0, "root ::= \"{\" ws refusal ws \"}\"".to_string());
     } else {

@@ -182,19 +182,8 @@ impl Planner {
                 backend: self.describe(),
             });
         }
-        let order: Vec<usize> = match guide {
-            Some(guide) => guide.rank(request, &all),
-            None => (0..all.len()).collect(),
-        };
-        let mentioned = world.mentioned_objects(request);
-        let named = mentioned.clone().unwrap_or_default();
-        let mut shown: Vec<Example> = order
-            .into_iter()
-            .filter_map(|i| all.get(i).map(|e| e.retold_for(&named)))
-            .take(self.max_examples)
-            .collect();
-        // Most relevant last: nearest the request, where small models look.
-        shown.reverse();
+        let named = world.mentioned_objects(request).unwrap_or_default();
+        let shown = self.shown_examples(request, &all, &named, guide, |_| true);
         if self.mode == PlanMode::Goals {
             return self.plan_goal(request, world, &shown, &named, started, false);
         }
@@ -261,12 +250,8 @@ impl Planner {
                 Ok(_) => "give either a plan or a refusal, not both".to_string(),
             };
             tracing::debug!(attempt, %problem, "plan rejected");
-            last_problem = problem.clone();
-            conversation.push(("assistant".to_string(), completion.text));
-            conversation.push((
-                "user".to_string(),
-                format!("That plan was rejected: {problem}. Answer the query again with a corrected plan, or refuse."),
-            ));
+            ask_again(&mut conversation, completion.text, &problem, "plan");
+            last_problem = problem;
         }
         Ok(Planned {
             decision: Decision::Refusal {
@@ -277,6 +262,32 @@ impl Planner {
             latency: started.elapsed(),
             backend: self.describe(),
         })
+    }
+
+    /// The examples to show for `request`: ranked by `guide` (the registry's order
+    /// without one), retold with the request's `named` objects, those `keep` accepts, at
+    /// most `max_examples`, most relevant last (nearest the request, where small models
+    /// look).
+    fn shown_examples(
+        &self,
+        request: &str,
+        all: &[Example],
+        named: &[String],
+        guide: Option<&dyn Guide>,
+        keep: impl Fn(&Example) -> bool,
+    ) -> Vec<Example> {
+        let order: Vec<usize> = match guide {
+            Some(guide) => guide.rank(request, all),
+            None => (0..all.len()).collect(),
+        };
+        let mut shown: Vec<Example> = order
+            .into_iter()
+            .filter_map(|i| all.get(i).map(|e| e.retold_for(named)))
+            .filter(|e| keep(e))
+            .take(self.max_examples)
+            .collect();
+        shown.reverse();
+        shown
     }
 
     /// Answers a question about the world ("is the drawer open?") from the scene's facts
@@ -301,18 +312,10 @@ impl Planner {
             });
         }
         let all = goal_examples(world);
-        let order: Vec<usize> = match guide {
-            Some(guide) => guide.rank(question, &all),
-            None => (0..all.len()).collect(),
-        };
         let named = world.mentioned_objects(question).unwrap_or_default();
-        let mut shown: Vec<Example> = order
-            .into_iter()
-            .filter_map(|i| all.get(i).map(|e| e.retold_for(&named)))
-            .filter(|e| !e.answer.contains("\"refusal\""))
-            .take(self.max_examples)
-            .collect();
-        shown.reverse();
+        let shown = self.shown_examples(question, &all, &named, guide, |e| {
+            !e.answer.contains("\"refusal\"")
+        });
         self.plan_goal(question, world, &shown, &named, started, true)
     }
 
@@ -417,12 +420,8 @@ impl Planner {
                 Ok(_) => "give either a goal or a refusal, not both".to_string(),
             };
             tracing::debug!(attempt, %problem, "goal rejected");
-            last_problem = problem.clone();
-            conversation.push(("assistant".to_string(), completion.text));
-            conversation.push((
-                "user".to_string(),
-                format!("That goal was rejected: {problem}. Answer the query again with a corrected goal, or refuse."),
-            ));
+            ask_again(&mut conversation, completion.text, &problem, "goal");
+            last_problem = problem;
         }
         let decision = Decision::Refusal {
             reason: last_problem,
@@ -430,6 +429,15 @@ impl Planner {
         };
         Ok(finish(decision, outputs))
     }
+}
+
+/// The rejected `answer` and why, appended for the retry: "That plan was rejected: ...".
+fn ask_again(conversation: &mut Vec<(String, String)>, answer: String, problem: &str, what: &str) {
+    conversation.push(("assistant".to_string(), answer));
+    conversation.push((
+        "user".to_string(),
+        format!("That {what} was rejected: {problem}. Answer the query again with a corrected {what}, or refuse."),
+    ));
 }
 
 /// The objects the request names that no literal of `goal` mentions: "put red and blue

@@ -14,7 +14,8 @@ use drom_core::plan::PlanStep;
 use drom_core::semantics::{Literal, LiteralArg};
 
 use crate::semantics::{
-    Fact, Pattern, apply_with, fact_text, initial_state, parse_fact, runnable_binding, state_after,
+    Fact, Pattern, apply_with, fact_text, ground_calls, initial_state, pattern, runnable_binding,
+    state_after,
 };
 use crate::world::{SkillInfo, World};
 
@@ -332,32 +333,6 @@ pub fn parse_goal(world: &World, texts: &[String]) -> Result<Goal, GoalError> {
     Ok(Goal { literals })
 }
 
-/// Every call the available skills allow in `world`: one per parameterless skill, one
-/// per object of its type for a skill with a parameter.
-pub fn ground_calls(world: &World) -> Vec<PlanStep> {
-    world
-        .available()
-        .into_iter()
-        .flat_map(|skill| {
-            let action = skill.signature.id.clone();
-            match skill.signature.params.first() {
-                None => vec![PlanStep {
-                    action,
-                    object: None,
-                }],
-                Some((_, kind)) => world
-                    .scene
-                    .of_kind(kind)
-                    .map(|object| PlanStep {
-                        action: action.clone(),
-                        object: Some(object.id.0.clone()),
-                    })
-                    .collect(),
-            }
-        })
-        .collect()
-}
-
 /// A call with its variables bound: what the relaxation reasons over.
 struct GroundOp {
     /// Positive requirements (`None` arguments match any object).
@@ -408,7 +383,7 @@ impl<'a> Domain<'a> {
                     .collect();
             }
             for binding in binds {
-                let of = |literal: &Literal| pattern_of(world, skill, step, &binding, literal);
+                let of = |literal: &Literal| pattern(world, skill, step, &binding, literal);
                 let requires: Vec<Pattern> = skill
                     .requires
                     .iter()
@@ -531,16 +506,6 @@ impl<'a> Domain<'a> {
         }
         Ok(sum)
     }
-}
-
-fn pattern_of(
-    world: &World,
-    skill: &SkillInfo,
-    step: &PlanStep,
-    binding: &crate::semantics::Binding,
-    literal: &Literal,
-) -> Pattern {
-    crate::semantics::pattern(world, skill, step, binding, literal)
 }
 
 /// The goal literals that may hold at the end of some plan from `world`'s facts, by the
@@ -740,9 +705,4 @@ pub fn compress(world: &World, goal: &Goal) -> Vec<String> {
         out.push(literal.text());
     }
     out
-}
-
-/// Reads a fact the way goals and scenes write it (re-exported for callers).
-pub fn read_fact(text: &str) -> Option<(bool, Fact)> {
-    parse_fact(text)
 }

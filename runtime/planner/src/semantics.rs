@@ -417,14 +417,10 @@ fn achieve(
     }
     None
 }
-/// Longest lead-up [`world_where_runnable`] looks for.
-pub const LEAD_UP_CALLS: usize = 3;
-
-/// `world` with the facts that the shortest lead-up (at most [`LEAD_UP_CALLS`] calls,
-/// found breadth first) to `step` leaves, so that `step` can run; `None` when none is
-/// found.
-pub fn world_where_runnable(world: &World, step: &PlanStep) -> Option<World> {
-    let calls: Vec<PlanStep> = world
+/// Every call the available skills allow in `world`: one per parameterless skill, one
+/// per object of its type for a skill with a parameter.
+pub fn ground_calls(world: &World) -> Vec<PlanStep> {
+    world
         .available()
         .into_iter()
         .flat_map(|skill| {
@@ -444,7 +440,17 @@ pub fn world_where_runnable(world: &World, step: &PlanStep) -> Option<World> {
                     .collect(),
             }
         })
-        .collect();
+        .collect()
+}
+
+/// Longest lead-up [`world_where_runnable`] looks for.
+pub const LEAD_UP_CALLS: usize = 3;
+
+/// `world` with the facts that the shortest lead-up (at most [`LEAD_UP_CALLS`] calls,
+/// found breadth first) to `step` leaves, so that `step` can run; `None` when none is
+/// found.
+pub fn world_where_runnable(world: &World, step: &PlanStep) -> Option<World> {
+    let calls = ground_calls(world);
     let mut frontier: Vec<Vec<PlanStep>> = vec![Vec::new()];
     for length in 0..=LEAD_UP_CALLS {
         let mut next = Vec::new();

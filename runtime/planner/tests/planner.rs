@@ -13,7 +13,7 @@ use drom_core::skill::SkillSpec;
 use drom_planner::compile::{Body, Header, plan_of_script, to_script};
 use drom_planner::grammar::constraint;
 use drom_planner::semantics::{check, complete};
-use drom_planner::{Backend, Decision, Embedded, OpenAiHttp, PlanMode, Planner, World};
+use drom_planner::{Decision, Embedded, OpenAiHttp, PlanMode, Planner, World};
 use drom_script::{DryRun, ScriptHost, SkillSignature};
 
 fn root() -> PathBuf {
@@ -291,17 +291,9 @@ fn fake_openai_server(
 #[test]
 fn the_http_backend_speaks_openai_chat_completions_with_a_json_schema() {
     let answer = r#"{"thinking": "pick red, put it on blue", "plan": [{"action": "pick_cube", "object": "red"}, {"action": "stack_cube", "object": "blue"}]}"#;
-    let (url, bodies) = fake_openai_server(answer);
-    let backend = OpenAiHttp {
-        base_url: url,
-        model: "gpt-oss-120b".into(),
-        api_key: Some("test-key".into()),
-        timeout: Duration::from_secs(10),
-        retries: 2,
-    };
-    assert!(backend.describe().contains("gpt-oss-120b"));
-    let mut planner = Planner::new(Box::new(backend));
+    let (mut planner, bodies) = http_planner(answer);
     planner.mode = PlanMode::Sequence;
+    assert!(planner.describe().contains("gpt-oss-120b"));
     let world = world("table.yaml");
     let planned = planner
         .plan("stack the red cube on the blue one", &world, None)

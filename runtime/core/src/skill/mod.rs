@@ -641,6 +641,30 @@ augmentation:
 
     #[test]
     fn skill_yaml_errors_name_line_and_field() {
+        let append = |d: &Path, extra: &str| {
+            let path = d.join("skill.yaml");
+            let text = std::fs::read_to_string(&path).unwrap();
+            std::fs::write(&path, format!("{text}{extra}")).unwrap();
+        };
+        check(
+            |d| {
+                append(
+                    d,
+                    "requires: [hand_empty]\neffects: [\"on(?held, object)\"]\n",
+                )
+            },
+            "skill.yaml",
+            Some(15),
+            Some("effects[0]"),
+            "`?held` appears in no positive `requires` literal",
+        );
+        check(
+            |d| append(d, "requires: [not on(_, object)]\n"),
+            "skill.yaml",
+            Some(14),
+            Some("requires[0]"),
+            "quote a literal with commas",
+        );
         check(
             |d| replace(&d.join("skill.yaml"), "description: a test skill\n", ""),
             "skill.yaml",
