@@ -36,8 +36,8 @@ placement:
   spots_m: [[0.07, 0.0], [0.005, 0.0], [0.07, 0.08], [0.07, -0.08], [0.005, 0.08], [0.005, -0.08]]
   clearance_m: 0.06
 # Symbolic semantics for the planner: what must hold before, what holds after.
-requires: [holding(?held), drawer_open]
-effects: [in_drawer(?held), not holding(?held), hand_empty]
+requires: ["holding(?held)", drawer_open]
+effects: ["in_drawer(?held)", "not holding(?held)", hand_empty]
 planner:
   examples:
     - query: "Put the red cube in the drawer"

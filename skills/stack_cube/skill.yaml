@@ -31,8 +31,8 @@ augmentation:
       z: [0.14, 0.22]
 # Symbolic semantics for the planner: what must hold before, what holds after.
 # The held cube (?held) ends on the target, which must be clear and on the table.
-requires: [holding(?held), not holding(target), "not on(_, target)", not in_drawer(target)]
-effects: ["on(?held, target)", not holding(?held), hand_empty]
+requires: ["holding(?held)", not holding(target), "not on(_, target)", not in_drawer(target)]
+effects: ["on(?held, target)", "not holding(?held)", hand_empty]
 planner:
   examples:
     - query: "Stack the green cube on the yellow"

@@ -48,6 +48,10 @@ pub struct LlmArgs {
     /// Seconds before an HTTP request is given up (it is retried twice).
     #[arg(long, default_value_t = 60)]
     llm_timeout_s: u64,
+    /// Send the API key (`DROM_LLM_API_KEY`) over plain http to another machine. Without
+    /// it a key goes over https, or over http to this machine only.
+    #[arg(long)]
+    llm_insecure: bool,
     /// Few-shot examples in the prompt: the most similar to the request, by MiniLM.
     #[arg(long, default_value_t = 6)]
     examples: usize,
@@ -164,6 +168,7 @@ impl LlmArgs {
                 url.clone(),
                 self.llm_name.clone(),
                 Duration::from_secs(self.llm_timeout_s),
+                self.llm_insecure,
             ),
             None => PlannerChoice::Embedded {
                 path: self
@@ -207,7 +212,8 @@ pub fn plan(cli: &Cli, args: &PlanArgs) -> anyhow::Result<ExitCode> {
         &loaded.skills.skills,
         &args.router.options(),
     )?;
-    let planned = planner.plan(&args.request, &world, Some(&guide))?;
+    let request = guide.respell(&loaded.skills, &world.scene.objects, &args.request)?;
+    let planned = planner.plan(&request, &world, Some(&guide))?;
     let script = script_of(&planned, &args.request);
     let saved = match (&script, args.no_save) {
         (Some(script), false) => Some(save(&args.scripts, &args.request, script)?),

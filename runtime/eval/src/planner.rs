@@ -4,8 +4,8 @@
 use std::collections::BTreeMap;
 
 use drom_core::plan::{PlanItem, PlanStep};
-use drom_planner::{Decision, Guide, Planned, Planner, World};
-use drom_session::{Registry, SessionError};
+use drom_planner::{Decision, Planned, Planner, World};
+use drom_session::{Language, Registry, SessionError};
 use serde::Serialize;
 use serde_json::{Value, json};
 
@@ -144,10 +144,11 @@ pub fn decision_json(planned: &Planned) -> Value {
     }
 }
 
-/// Plans every case in its own scene with `guide` ranking examples and checking scope.
+/// Plans every case in its own scene with `guide` ranking examples and checking scope,
+/// each request read as the router reads it ([`Language::respell`]).
 pub fn planner(
     planner: &Planner,
-    guide: &dyn Guide,
+    guide: &Language,
     registry: &Registry,
     cases: &[TaskCase],
     progress: &mut dyn FnMut(&PlannerRecord),
@@ -158,7 +159,8 @@ pub fn planner(
     let mut records = Vec::with_capacity(cases.len());
     for case in cases {
         let world = registry.world(&case.scene);
-        let planned = planner.plan(&case.text, &world, Some(guide))?;
+        let text = guide.respell(&registry.skills, &world.scene.objects, &case.text)?;
+        let planned = planner.plan(&text, &world, Some(guide))?;
         let latency_ms = planned.latency.as_secs_f64() * 1e3;
         latencies.push(latency_ms);
         outputs += planned.outputs.len();

@@ -167,7 +167,9 @@ pub fn ground(
             else {
                 continue;
             };
-            if similarity > most_alike {
+            // Another spelling is near in meaning and in letters: `grey` is `gray`,
+            // `white` (as near `black` in MiniLM) is not.
+            if similarity > most_alike && is_respelling(word, nearest) {
                 grounded.aliases.push(((*word).to_owned(), nearest.clone()));
             } else if similarity >= least_alike && grounded.missing.is_none() {
                 grounded.missing = Some(NoSuchObject {
@@ -180,6 +182,34 @@ pub fn ground(
         }
     }
     Ok(grounded)
+}
+
+/// Whether `word` could be another spelling of `id`: at most one edit (insertion,
+/// deletion, substitution or swap of neighbours) per four letters, and at least one.
+fn is_respelling(word: &str, id: &str) -> bool {
+    let a: Vec<char> = word.to_lowercase().chars().collect();
+    let b: Vec<char> = id.to_lowercase().chars().collect();
+    // Optimal string alignment distance.
+    let mut d = vec![vec![0usize; b.len() + 1]; a.len() + 1];
+    for (i, row) in d.iter_mut().enumerate() {
+        row[0] = i;
+    }
+    for (j, cell) in d[0].iter_mut().enumerate() {
+        *cell = j;
+    }
+    for i in 1..=a.len() {
+        for j in 1..=b.len() {
+            let cost = usize::from(a[i - 1] != b[j - 1]);
+            let mut best = (d[i - 1][j] + 1)
+                .min(d[i][j - 1] + 1)
+                .min(d[i - 1][j - 1] + cost);
+            if i > 1 && j > 1 && a[i - 1] == b[j - 2] && a[i - 2] == b[j - 1] {
+                best = best.min(d[i - 2][j - 2] + 1);
+            }
+            d[i][j] = best;
+        }
+    }
+    d[a.len()][b.len()] <= (b.len() / 4).max(1)
 }
 
 /// `text` with every whole-word `word` (any case) written `id`.
@@ -247,5 +277,17 @@ mod tests {
             "Pick up the gray block, gray!"
         );
         assert_eq!(respell("greyhound", "grey", "gray"), "greyhound");
+    }
+
+    #[test]
+    fn another_spelling_is_near_in_letters_too() {
+        assert!(is_respelling("grey", "gray"));
+        assert!(
+            is_respelling("bleu", "blue"),
+            "a swap of neighbours is one edit"
+        );
+        assert!(is_respelling("purpel", "purple"));
+        assert!(!is_respelling("white", "black"));
+        assert!(!is_respelling("crimson", "red"));
     }
 }

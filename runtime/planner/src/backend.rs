@@ -43,6 +43,14 @@ pub enum BackendError {
         /// What went wrong, after retries.
         reason: String,
     },
+    /// A token would cross a network in plain text.
+    #[error(
+        "{url}: refusing to send the API key over plain http to another machine; use https, or pass --llm-insecure"
+    )]
+    Insecure {
+        /// The endpoint, without userinfo.
+        url: String,
+    },
     /// The server answered, but not in the OpenAI chat-completions shape.
     #[error("{url}: unexpected reply: {reason}")]
     Protocol {
@@ -151,6 +159,96 @@ impl Backend for Embedded {
     }
 }
 
+/// A bearer token. Never printed: its `Debug` says only that there is one, and no error
+/// or plan header carries it.
+#[derive(Clone, PartialEq, Eq)]
+pub struct ApiKey(String);
+
+impl ApiKey {
+    /// Wraps a token.
+    pub fn new(token: impl Into<String>) -> ApiKey {
+        ApiKey(token.into())
+    }
+
+    /// The token, for the `Authorization` header.
+    pub fn expose(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Debug for ApiKey {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str("ApiKey(<redacted>)")
+    }
+}
+
+/// The host OpenAI's own keys are for.
+const OPENAI_HOST: &str = "api.openai.com";
+
+/// `(scheme, host)` of a URL such as `https://user:pw@host:8080/v1`, lower case.
+fn scheme_and_host(url: &str) -> (String, String) {
+    let (scheme, rest) = url.split_once("://").unwrap_or(("", url));
+    let authority = rest.split(['/', '?', '#']).next().unwrap_or_default();
+    let host_port = authority.rsplit_once('@').map_or(authority, |(_, h)| h);
+    let host = match host_port.strip_prefix('[') {
+        Some(v6) => v6.split(']').next().unwrap_or_default(),
+        None => host_port.split(':').next().unwrap_or_default(),
+    };
+    (scheme.to_ascii_lowercase(), host.to_ascii_lowercase())
+}
+
+/// `url` without the `user:password@` part, for headers, reports and errors.
+pub fn without_userinfo(url: &str) -> String {
+    let Some((scheme, rest)) = url.split_once("://") else {
+        return url.to_string();
+    };
+    let end = rest.find(['/', '?', '#']).unwrap_or(rest.len());
+    let (authority, path) = rest.split_at(end);
+    let host = authority.rsplit_once('@').map_or(authority, |(_, h)| h);
+    format!("{scheme}://{host}{path}")
+}
+
+/// The token for a server at `base_url`, read through `var` (the environment):
+/// `DROM_LLM_API_KEY`, or `OPENAI_API_KEY` only when the server is OpenAI's own — an
+/// OpenAI key is never sent to another host.
+pub fn api_key_for(base_url: &str, var: impl Fn(&str) -> Option<String>) -> Option<ApiKey> {
+    if let Some(key) = var("DROM_LLM_API_KEY").filter(|k| !k.is_empty()) {
+        return Some(ApiKey(key));
+    }
+    let (_, host) = scheme_and_host(base_url);
+    (host == OPENAI_HOST)
+        .then(|| var("OPENAI_API_KEY"))
+        .flatten()
+        .filter(|k| !k.is_empty())
+        .map(ApiKey)
+}
+
+/// Whether a token may go to `base_url`: over https, or to this machine (loopback,
+/// where nothing crosses a network), or over plain http when `insecure` says so.
+pub fn check_transport(base_url: &str, insecure: bool) -> Result<(), BackendError> {
+    let (scheme, host) = scheme_and_host(base_url);
+    let loopback = host == "localhost"
+        || host
+            .parse::<std::net::IpAddr>()
+            .is_ok_and(|ip| ip.is_loopback());
+    match scheme.as_str() {
+        "https" => Ok(()),
+        "http" if loopback || insecure => Ok(()),
+        "http" => Err(BackendError::Insecure {
+            url: without_userinfo(base_url),
+        }),
+        _ => Err(BackendError::Http {
+            url: without_userinfo(base_url),
+            reason: "not an http:// or https:// URL".to_string(),
+        }),
+    }
+}
+
+/// Longest reply accepted from a server, bytes (the grammar's answers are far shorter).
+pub const MAX_REPLY_BYTES: usize = 64 * 1024;
+/// Longest `Retry-After` waited for, seconds.
+pub const MAX_RETRY_AFTER_S: u64 = 30;
+
 /// An OpenAI-compatible chat-completions server (vLLM, Ollama, llama.cpp's server,
 /// hosted APIs), asked for a JSON-schema response.
 #[derive(Debug, Clone)]
@@ -159,31 +257,35 @@ pub struct OpenAiHttp {
     pub base_url: String,
     /// The model name the server knows.
     pub model: String,
-    /// Bearer token, if the server wants one.
-    pub api_key: Option<String>,
+    /// Bearer token, if the server wants one ([`api_key_for`]).
+    pub api_key: Option<ApiKey>,
     /// Per-request timeout.
     pub timeout: Duration,
     /// Extra tries after a transport error or a 5xx/429 answer.
     pub retries: usize,
+    /// Send the token over plain http to another machine ([`check_transport`]).
+    pub insecure: bool,
 }
 
 impl OpenAiHttp {
-    /// From `DROM_LLM_URL`, `DROM_LLM_MODEL_NAME`, `DROM_LLM_API_KEY` (or `OPENAI_API_KEY`).
+    /// From `DROM_LLM_URL`, `DROM_LLM_MODEL_NAME` and the token [`api_key_for`] finds.
     pub fn from_env() -> Option<OpenAiHttp> {
         let base_url = std::env::var("DROM_LLM_URL").ok()?;
         Some(OpenAiHttp {
+            api_key: api_key_for(&base_url, |name| std::env::var(name).ok()),
             base_url,
             model: std::env::var("DROM_LLM_MODEL_NAME").unwrap_or_else(|_| "default".to_string()),
-            api_key: std::env::var("DROM_LLM_API_KEY")
-                .or_else(|_| std::env::var("OPENAI_API_KEY"))
-                .ok(),
             timeout: Duration::from_secs(60),
             retries: 2,
+            insecure: false,
         })
     }
 
     fn url(&self) -> String {
-        format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
+        format!(
+            "{}/chat/completions",
+            without_userinfo(&self.base_url).trim_end_matches('/')
+        )
     }
 }
 
@@ -191,7 +293,8 @@ impl Backend for OpenAiHttp {
     fn describe(&self) -> String {
         format!(
             "OpenAI-compatible HTTP: {} at {}",
-            self.model, self.base_url
+            self.model,
+            without_userinfo(&self.base_url)
         )
     }
 
@@ -202,6 +305,9 @@ impl Backend for OpenAiHttp {
         sampling: Option<(f32, u32)>,
     ) -> Result<Completion, BackendError> {
         let url = self.url();
+        if self.api_key.is_some() {
+            check_transport(&self.base_url, self.insecure)?;
+        }
         let (temperature, seed) = sampling.unwrap_or((0.0, 0));
         let body = json!({
             "model": self.model,
@@ -223,13 +329,20 @@ impl Backend for OpenAiHttp {
             .into();
         let started = Instant::now();
         let mut last_error = String::new();
+        let mut retry_after: Option<Duration> = None;
         for attempt in 0..=self.retries {
             if attempt > 0 {
-                std::thread::sleep(Duration::from_millis(250 * (1 << attempt.min(4))));
+                let backoff = Duration::from_millis(250 * (1 << attempt.min(4)));
+                std::thread::sleep(retry_after.take().unwrap_or(backoff));
             }
-            let mut request = agent.post(&url).header("Content-Type", "application/json");
+            // The URL as given, userinfo included (the server may want it); errors name it
+            // without.
+            let endpoint = format!("{}/chat/completions", self.base_url.trim_end_matches('/'));
+            let mut request = agent
+                .post(&endpoint)
+                .header("Content-Type", "application/json");
             if let Some(key) = &self.api_key {
-                request = request.header("Authorization", &format!("Bearer {key}"));
+                request = request.header("Authorization", &format!("Bearer {}", key.expose()));
             }
             let mut response = match request.send(body.to_string()) {
                 Ok(response) => response,
@@ -239,8 +352,16 @@ impl Backend for OpenAiHttp {
                 }
             };
             let status = response.status().as_u16();
+            retry_after = response
+                .headers()
+                .get("retry-after")
+                .and_then(|v| v.to_str().ok())
+                .and_then(|v| v.trim().parse::<u64>().ok())
+                .map(|s| Duration::from_secs(s.min(MAX_RETRY_AFTER_S)));
             let text = response
                 .body_mut()
+                .with_config()
+                .limit(MAX_REPLY_BYTES as u64)
                 .read_to_string()
                 .unwrap_or_else(|e| format!("(unreadable body: {e})"));
             if status == 429 || status >= 500 {

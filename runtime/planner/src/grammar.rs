@@ -314,6 +314,66 @@ fn json_schema(world: &World) -> Value {
 
 /// Most literals in a goal.
 pub const MAX_GOAL_LITERALS: usize = 8;
+/// Most named objects whose mention the goal grammar enforces (its states are the sets
+/// of them mentioned so far, times the literals written).
+pub const MAX_COVERED: usize = 5;
+
+/// The goal list as a state machine over (objects mentioned, literals written): it
+/// closes only once every object some literal can mention is mentioned. `texts[i]`
+/// mentions the objects in bit set `mentions[i]`.
+fn covering_rules(open: &str, texts: &[String], mentions: &[u32], named: usize) -> Vec<String> {
+    let full = mentions.iter().fold(0u32, |all, m| all | m);
+    let mut classes: Vec<u32> = mentions.to_vec();
+    classes.sort_unstable();
+    classes.dedup();
+    let max = MAX_GOAL_LITERALS;
+    // finishes[k][m]: with k literals written and m mentioned, the list can still close.
+    let states = 1usize << named;
+    let mut finishes = vec![vec![false; states]; max + 1];
+    for k in (1..=max).rev() {
+        for m in 0..states as u32 {
+            finishes[k][m as usize] = (m & full) == full
+                || (k < max && classes.iter().any(|c| finishes[k + 1][(m | c) as usize]));
+        }
+    }
+    let mut rules = Vec::new();
+    for class in &classes {
+        let alternatives: Vec<String> = texts
+            .iter()
+            .zip(mentions)
+            .filter(|(_, m)| *m == class)
+            .map(|(t, _)| literal(t))
+            .collect();
+        rules.push(format!("facts-{class} ::= {}", alternatives.join(" | ")));
+    }
+    let next = |k: usize, m: u32| -> Vec<String> {
+        classes
+            .iter()
+            .filter(|c| finishes[k][(m | **c) as usize])
+            .map(|c| format!("facts-{c} after-{k}-{}", m | c))
+            .collect()
+    };
+    rules.push(format!("goal ::= {open} ({})", next(1, 0).join(" | ")));
+    for (k, can_close) in finishes.iter().enumerate().skip(1) {
+        for m in 0..states as u32 {
+            if !can_close[m as usize] {
+                continue;
+            }
+            let mut alternatives = Vec::new();
+            if (m & full) == full {
+                alternatives.push("ws \"]\"".to_string());
+            }
+            if k < max {
+                let more = next(k + 1, m);
+                if !more.is_empty() {
+                    alternatives.push(format!("ws \",\" ws ({})", more.join(" | ")));
+                }
+            }
+            rules.push(format!("after-{k}-{m} ::= {}", alternatives.join(" | ")));
+        }
+    }
+    rules
+}
 
 /// The goal route's constraint: `{"goal": [literal, ...]}` or `{"refusal": text}`, the
 /// literals those the relaxation says some plan may reach
@@ -345,10 +405,18 @@ pub fn goal_constraint(world: &World, objects: Option<&[String]>) -> Constraint 
                     _ => true,
                 })
     };
-    let mut texts: Vec<String> = reachable
+    let kept: Vec<&crate::search::GoalLiteral> = reachable.iter().filter(|l| allowed(l)).collect();
+    let mut texts: Vec<String> = kept.iter().map(|l| l.text()).collect();
+    // Which of the named objects each literal mentions, as a bit set.
+    let mentions: Vec<u32> = kept
         .iter()
-        .filter(|l| allowed(l))
-        .map(crate::search::GoalLiteral::text)
+        .map(|l| {
+            named
+                .iter()
+                .enumerate()
+                .filter(|(_, id)| l.fact.1.contains(id))
+                .fold(0u32, |mask, (i, _)| mask | (1 << i))
+        })
         .collect();
     if named.is_empty() {
         for predicate in &predicates {
@@ -383,13 +451,17 @@ pub fn goal_constraint(world: &World, objects: Option<&[String]>) -> Constraint 
         rules.insert(0, "root ::= \"{\" ws refusal ws \"}\"".to_string());
     } else {
         rules.insert(0, "root ::= \"{\" ws (goal | refusal) ws \"}\"".to_string());
-        rules.push(format!(
-            "goal ::= {} ws \":\" ws \"[\" ws fact (ws \",\" ws fact){{0,{}}} ws \"]\"",
-            literal("goal"),
-            MAX_GOAL_LITERALS - 1
-        ));
-        let alternatives: Vec<String> = texts.iter().map(|t| literal(t)).collect();
-        rules.push(format!("fact ::= {}", alternatives.join(" | ")));
+        let open = format!("{} ws \":\" ws \"[\" ws", literal("goal"));
+        if (1..=MAX_COVERED).contains(&named.len()) {
+            rules.extend(covering_rules(&open, &texts, &mentions, named.len()));
+        } else {
+            rules.push(format!(
+                "goal ::= {open} fact (ws \",\" ws fact){{0,{}}} ws \"]\"",
+                MAX_GOAL_LITERALS - 1
+            ));
+            let alternatives: Vec<String> = texts.iter().map(|t| literal(t)).collect();
+            rules.push(format!("fact ::= {}", alternatives.join(" | ")));
+        }
     }
     let refusal = json!({
         "type": "object",

@@ -24,7 +24,10 @@ pub mod search;
 pub mod semantics;
 pub mod world;
 
-pub use backend::{Backend, BackendError, Completion, Embedded, OpenAiHttp};
+pub use backend::{
+    ApiKey, Backend, BackendError, Completion, Embedded, OpenAiHttp, api_key_for, check_transport,
+    without_userinfo,
+};
 pub use planner::{AcceptedPlan, Decision, Guide, PlanMode, Planned, Planner};
 pub use world::World;
 

@@ -12,7 +12,7 @@ use crate::backend::{Backend, BackendError};
 use crate::grammar::constraint;
 use crate::grammar::goal_constraint;
 use crate::prompt::{Example, examples, goal_examples, goal_messages, messages};
-use crate::search::{DEFAULT_NODE_LIMIT, parse_goal, search};
+use crate::search::{DEFAULT_NODE_LIMIT, parse_goal, plan_for, satisfiable_part};
 use crate::semantics::{CheckedStep, complete, initial_state};
 use crate::world::World;
 
@@ -399,11 +399,30 @@ impl Planner {
                         };
                         return Ok(finish(decision, outputs));
                     }
-                    Ok(goal) => match search(world, &goal, self.node_limit) {
-                        Ok(found) => {
+                    Ok(goal) => match plan_for(world, &goal, self.node_limit)
+                        .map(|found| (goal.clone(), found, String::new()))
+                        .or_else(|failure| {
+                            // Asked for more than can hold together: keep what can.
+                            satisfiable_part(world, &goal, named)
+                                .map(|(part, found)| {
+                                    let dropped: Vec<String> = goal
+                                        .literals
+                                        .iter()
+                                        .filter(|l| !part.literals.contains(l))
+                                        .map(|l| l.text())
+                                        .collect();
+                                    let note = format!(
+                                        " (the model also wrote {}: {failure} with it)",
+                                        dropped.join(", ")
+                                    );
+                                    (part, found, note)
+                                })
+                                .ok_or(failure)
+                        }) {
+                        Ok((goal, found, note)) => {
                             let texts = goal.texts();
                             let decision = Decision::Plan(AcceptedPlan {
-                                thinking: format!("goal: {}", texts.join(", ")),
+                                thinking: format!("goal: {}{note}", texts.join(", ")),
                                 items: found.steps.iter().cloned().map(PlanItem::Step).collect(),
                                 steps: found
                                     .steps

@@ -561,8 +561,18 @@ pub struct Found {
 /// expanded states, stripped of any step the goal does not need. An empty plan when the
 /// goal holds already.
 pub fn search(world: &World, goal: &Goal, limit: usize) -> Result<Found, SearchFailure> {
+    search_after(world, &[], goal, limit)
+}
+
+/// [`search`] from the state `done` leaves; the plan returned is what comes after.
+fn search_after(
+    world: &World,
+    done: &[PlanStep],
+    goal: &Goal,
+    limit: usize,
+) -> Result<Found, SearchFailure> {
     let domain = Domain::new(world);
-    let start = initial_state(world);
+    let start = state_after(world, done).map_err(|_| SearchFailure::Exhausted(0))?;
     let h = domain
         .heuristic(&start, goal)
         .map_err(SearchFailure::Unreachable)?;
@@ -585,7 +595,7 @@ pub fn search(world: &World, goal: &Goal, limit: usize) -> Result<Found, SearchF
             }
             calls.reverse();
             return Ok(Found {
-                steps: shorten(world, goal, calls),
+                steps: shorten(world, done, goal, calls),
                 expanded,
             });
         }
@@ -609,21 +619,132 @@ pub fn search(world: &World, goal: &Goal, limit: usize) -> Result<Found, SearchF
     Err(SearchFailure::Exhausted(expanded))
 }
 
-/// Drops every step (latest first) whose removal leaves a plan that still runs and still
-/// reaches `goal`.
-fn shorten(world: &World, goal: &Goal, mut steps: Vec<PlanStep>) -> Vec<PlanStep> {
+/// Drops every step (latest first) whose removal leaves a plan that still runs after
+/// `done` and still reaches `goal`.
+fn shorten(
+    world: &World,
+    done: &[PlanStep],
+    goal: &Goal,
+    mut steps: Vec<PlanStep>,
+) -> Vec<PlanStep> {
     let mut index = steps.len();
     while index > 0 {
         index -= 1;
         let mut without = steps.clone();
         without.remove(index);
-        if state_after(world, &without).is_ok_and(|state| goal.holds(&state)) {
+        let whole: Vec<PlanStep> = done.iter().chain(&without).cloned().collect();
+        if state_after(world, &whole).is_ok_and(|state| goal.holds(&state)) {
             steps = without;
             index = index.min(steps.len());
         }
     }
     steps
 }
+
+/// States the tidy-up after a plan may expand, per attempt.
+pub const TIDY_LIMIT: usize = 500;
+
+/// The plan for `goal` that leaves the rest of the world as it found it, where it can:
+/// the shortest plan [`search`] finds, then, for the facts that plan changed which the
+/// goal does not name (the drawer opened to reach into it), the steps that set them back
+/// while the goal still holds. All of them when one tidy-up reaches that, otherwise each
+/// in turn that can be (a held cube cannot also leave the hand empty). "Put the red cube
+/// in the drawer" closes the drawer again; "…and leave it open" names `drawer_open`.
+pub fn plan_for(world: &World, goal: &Goal, limit: usize) -> Result<Found, SearchFailure> {
+    let found = search(world, goal, limit)?;
+    let start = initial_state(world);
+    let Ok(end) = state_after(world, &found.steps) else {
+        return Ok(found);
+    };
+    let changed: Vec<GoalLiteral> = start
+        .symmetric_difference(&end)
+        .filter(|fact| !goal.literals.iter().any(|l| &l.fact == *fact))
+        .map(|fact| GoalLiteral {
+            negated: !start.contains(fact),
+            fact: fact.clone(),
+        })
+        .collect();
+    if changed.is_empty() {
+        return Ok(found);
+    }
+    let mut expanded = found.expanded;
+    let mut tidy_up = |kept: &Goal| {
+        let attempt = search_after(world, &found.steps, kept, TIDY_LIMIT);
+        expanded += match &attempt {
+            Ok(tidy) => tidy.expanded,
+            Err(_) => TIDY_LIMIT,
+        };
+        attempt.ok()
+    };
+    let every = Goal {
+        literals: goal.literals.iter().chain(&changed).cloned().collect(),
+    };
+    let mut suffix = tidy_up(&every);
+    if suffix.is_none() && changed.len() > 1 {
+        let mut kept = goal.clone();
+        for literal in &changed {
+            let mut trial = kept.clone();
+            trial.literals.push(literal.clone());
+            if let Some(tidy) = tidy_up(&trial) {
+                kept = trial;
+                suffix = Some(tidy);
+            }
+        }
+    }
+    let mut steps = found.steps.clone();
+    if let Some(tidy) = suffix {
+        steps.extend(tidy.steps);
+    }
+    Ok(Found { steps, expanded })
+}
+
+/// States each attempt of [`satisfiable_part`] may expand.
+pub const REPAIR_LIMIT: usize = 500;
+/// Most parts [`satisfiable_part`] tries.
+pub const REPAIR_ATTEMPTS: usize = 16;
+
+/// The largest part of a `goal` no plan reaches that some plan does, among those that
+/// still mention every object in `named`: larger parts first, and among parts of one
+/// size those that keep the goal's earlier literals. A model that writes
+/// `in_drawer(black), on(black, yellow)` for "put the black cube on the yellow one" asks
+/// for two places at once; `on(black, yellow)` is what can be done. `None` when no part
+/// within [`REPAIR_ATTEMPTS`] is reachable.
+pub fn satisfiable_part(world: &World, goal: &Goal, named: &[String]) -> Option<(Goal, Found)> {
+    let n = goal.literals.len();
+    if !(2..=MAX_REPAIRED).contains(&n) {
+        return None;
+    }
+    let mut attempts = 0;
+    for size in (1..n).rev() {
+        let mut parts: Vec<Vec<usize>> = (0u32..1 << n)
+            .filter(|mask| mask.count_ones() as usize == size)
+            .map(|mask| (0..n).filter(|i| mask & (1 << i) != 0).collect())
+            .collect();
+        parts.sort();
+        for part in parts {
+            let literals: Vec<GoalLiteral> =
+                part.iter().map(|&i| goal.literals[i].clone()).collect();
+            let covers = named
+                .iter()
+                .all(|id| literals.iter().any(|l| l.fact.1.contains(id)));
+            if !covers {
+                continue;
+            }
+            if attempts == REPAIR_ATTEMPTS {
+                return None;
+            }
+            attempts += 1;
+            let part = Goal { literals };
+            if let Ok(found) = plan_for(world, &part, REPAIR_LIMIT) {
+                return Some((part, found));
+            }
+        }
+    }
+    None
+}
+
+/// Most literals a goal may have for [`satisfiable_part`] to look into its parts.
+const MAX_REPAIRED: usize = 8;
 
 /// The smallest goal that makes the search reproduce what `steps` leave: the facts the
 /// plan changes, then, one at a time, each fact it touches whose final value the search's
@@ -659,7 +780,7 @@ pub fn goal_of_plan(world: &World, steps: &[PlanStep]) -> Option<Goal> {
         if goal.literals.is_empty() {
             return None;
         }
-        let found = search(world, &goal, DEFAULT_NODE_LIMIT).ok()?;
+        let found = plan_for(world, &goal, DEFAULT_NODE_LIMIT).ok()?;
         let reached = state_after(world, &found.steps).ok()?;
         let differs = touched
             .iter()

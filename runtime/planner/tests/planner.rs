@@ -11,9 +11,12 @@ use drom_core::SceneFile;
 use drom_core::plan::{PlanItem, PlanStep};
 use drom_core::skill::SkillSpec;
 use drom_planner::compile::{Body, Header, plan_of_script, to_script};
-use drom_planner::grammar::constraint;
+use drom_planner::grammar::{constraint, goal_constraint};
 use drom_planner::semantics::{check, complete};
-use drom_planner::{Decision, Embedded, OpenAiHttp, PlanMode, Planner, World};
+use drom_planner::{
+    ApiKey, Backend, Decision, Embedded, OpenAiHttp, PlanMode, Planner, World, api_key_for,
+    check_transport, without_userinfo,
+};
 use drom_script::{DryRun, ScriptHost, SkillSignature};
 
 fn root() -> PathBuf {
@@ -145,6 +148,35 @@ fn the_grammar_only_holds_actions_and_objects_the_scene_allows() {
     // Named objects narrow it further.
     let named = constraint(&world, Some(&["blue".to_string()]));
     assert!(!named.gbnf.contains("\\\"green\\\""));
+}
+
+#[test]
+fn the_goal_grammar_closes_only_once_every_named_object_is_mentioned() {
+    let world = world("table.yaml");
+    let named = ["red".to_string(), "blue".to_string()];
+    let grammar = goal_constraint(&world, Some(&named));
+    let rule = |name: &str| -> String {
+        grammar
+            .gbnf
+            .lines()
+            .find_map(|line| line.strip_prefix(&format!("{name} ::= ")))
+            .unwrap_or_else(|| panic!("no rule {name} in\n{}", grammar.gbnf))
+            .to_string()
+    };
+    // States are (literals written, objects mentioned as bits: red 1, blue 2).
+    let closes = |rhs: &str| rhs.contains("ws \"]\"");
+    assert!(
+        !closes(&rule("after-1-1")),
+        "red alone: {}",
+        rule("after-1-1")
+    );
+    assert!(!closes(&rule("after-1-2")), "blue alone");
+    assert!(closes(&rule("after-1-3")), "both");
+    assert!(closes(&rule("after-2-3")));
+    // `in_drawer(red)` mentions red: it leads from nothing to red only.
+    assert!(rule("facts-1").contains("in_drawer(red)"));
+    assert!(rule("facts-3").contains("on(red, blue)"));
+    assert!(!rule("facts-0").contains("red"));
 }
 
 fn dev_cases() -> Vec<(SceneFile, Vec<Vec<PlanStep>>)> {
@@ -328,11 +360,78 @@ fn http_planner(answer: &'static str) -> (Planner, std::sync::mpsc::Receiver<ser
     let backend = OpenAiHttp {
         base_url: url,
         model: "gpt-oss-120b".into(),
-        api_key: Some("test-key".into()),
+        api_key: Some(ApiKey::new("test-key")),
         timeout: Duration::from_secs(10),
         retries: 2,
+        insecure: false,
     };
     (Planner::new(Box::new(backend)), bodies)
+}
+
+#[test]
+fn an_api_key_goes_only_where_it_was_meant_and_is_never_printed() {
+    let env = |drom: Option<&'static str>, openai: Option<&'static str>| {
+        move |name: &str| match name {
+            "DROM_LLM_API_KEY" => drom.map(str::to_string),
+            "OPENAI_API_KEY" => openai.map(str::to_string),
+            _ => None,
+        }
+    };
+    // An OpenAI key is for OpenAI's host, not for a server on the LAN.
+    assert!(api_key_for("http://10.0.0.5:8080/v1", env(None, Some("sk-openai"))).is_none());
+    let openai = api_key_for("https://api.openai.com/v1", env(None, Some("sk-openai")));
+    assert_eq!(openai.unwrap().expose(), "sk-openai");
+    let own = api_key_for(
+        "http://10.0.0.5:8080/v1",
+        env(Some("lan-key"), Some("sk-openai")),
+    );
+    assert_eq!(own.as_ref().unwrap().expose(), "lan-key");
+    // Plain http only to this machine, or when asked.
+    assert!(check_transport("https://example.com/v1", false).is_ok());
+    assert!(check_transport("http://127.0.0.1:8080/v1", false).is_ok());
+    assert!(check_transport("http://localhost:8080/v1", false).is_ok());
+    let refused = check_transport("http://user:pw@10.0.0.5:8080/v1", false)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        refused.contains("--llm-insecure") && !refused.contains("pw"),
+        "{refused}"
+    );
+    assert!(check_transport("http://10.0.0.5:8080/v1", true).is_ok());
+    // Nothing prints the key or the URL's password.
+    let backend = OpenAiHttp {
+        base_url: "https://user:secret-pw@llm.example.com/v1".into(),
+        model: "m".into(),
+        api_key: own,
+        timeout: Duration::from_secs(1),
+        retries: 0,
+        insecure: false,
+    };
+    let shown = format!("{backend:?} {}", backend.describe());
+    assert!(
+        !shown.contains("lan-key") && shown.contains("<redacted>"),
+        "{shown}"
+    );
+    assert!(backend.describe().contains("https://llm.example.com/v1"));
+    assert!(!backend.describe().contains("secret-pw"));
+    assert_eq!(
+        without_userinfo("https://a:b@host:1/v1?x=@"),
+        "https://host:1/v1?x=@"
+    );
+    // The key is refused before anything is sent.
+    let lan = OpenAiHttp {
+        base_url: "http://10.255.255.1:9/v1".into(),
+        insecure: false,
+        ..backend
+    };
+    let constraint = drom_planner::grammar::constraint(&world("table.yaml"), None);
+    let error = lan
+        .complete(&[("user".into(), "hi".into())], &constraint, None)
+        .unwrap_err();
+    assert!(
+        matches!(error, drom_planner::BackendError::Insecure { .. }),
+        "{error}"
+    );
 }
 
 #[test]
@@ -454,6 +553,16 @@ fn the_embedded_model_plans_and_cannot_name_absent_objects() {
     };
     assert!(!plan.goal.is_empty());
     assert!(check(&world, &plan.plain_steps()).is_ok());
+
+    // Two cubes named: the grammar does not let the goal end before both are mentioned.
+    let planned = planner
+        .plan("put the red and the blue cube in the drawer", &world, None)
+        .unwrap();
+    let first: serde_json::Value = serde_json::from_str(&planned.outputs[0]).unwrap();
+    if let Some(goal) = first["goal"].as_array() {
+        let text = serde_json::to_string(goal).unwrap();
+        assert!(text.contains("red") && text.contains("blue"), "{text}");
+    }
 }
 
 #[test]

@@ -7,7 +7,8 @@ use drom_core::SceneFile;
 use drom_core::plan::PlanStep;
 use drom_planner::World;
 use drom_planner::search::{
-    DEFAULT_NODE_LIMIT, GoalError, SearchFailure, goal_of_plan, parse_goal, search, vocabulary,
+    DEFAULT_NODE_LIMIT, GoalError, SearchFailure, goal_of_plan, parse_goal, plan_for,
+    satisfiable_part, search, vocabulary,
 };
 use drom_planner::semantics::{check, state_after};
 
@@ -185,9 +186,14 @@ fn a_plan_yields_the_smallest_goal_that_reproduces_it() {
         step("place_in_drawer", None),
         step("close_drawer", None),
     ];
+    // Closing the drawer again is the tidy-up's; leaving it open must be said.
     assert_eq!(
         goal_of_plan(&world, &hide).unwrap().texts(),
-        ["in_drawer(red)", "not drawer_open"]
+        ["in_drawer(red)"]
+    );
+    assert_eq!(
+        goal_of_plan(&world, &hide[..4]).unwrap().texts(),
+        ["drawer_open", "in_drawer(red)"]
     );
     let stack = [
         step("pick_cube", Some("red")),
@@ -213,4 +219,47 @@ fn the_goal_grammar_offers_only_literals_some_plan_can_reach() {
     assert!(unnamed.contains("in_drawer(all)"));
     assert!(unnamed.contains("not drawer_open"));
     assert!(!unnamed.contains("in_drawer(red)"));
+}
+
+#[test]
+fn a_plan_sets_back_what_its_goal_does_not_name() {
+    let world = world("lab.yaml");
+    let names = |texts: &[&str]| -> Vec<String> {
+        let found = plan_for(&world, &goal(&world, texts), DEFAULT_NODE_LIMIT).unwrap();
+        check(&world, &found.steps).unwrap();
+        found.steps.iter().map(|s| s.action.clone()).collect()
+    };
+    // The drawer was opened only to reach into it.
+    assert_eq!(
+        names(&["in_drawer(red)"]),
+        [
+            "grab_handle",
+            "open_drawer",
+            "pick_cube",
+            "place_in_drawer",
+            "close_drawer"
+        ]
+    );
+    assert_eq!(
+        names(&["in_drawer(red)", "drawer_open"]),
+        ["grab_handle", "open_drawer", "pick_cube", "place_in_drawer"]
+    );
+    // A held cube cannot also leave the hand empty: the plan stays as found.
+    assert_eq!(names(&["holding(red)"]), ["pick_cube"]);
+    // Nothing to set back.
+    assert_eq!(names(&["on(red, blue)"]), ["pick_cube", "stack_cube"]);
+}
+
+#[test]
+fn a_goal_asking_two_places_at_once_keeps_the_part_that_covers_the_request() {
+    let world = world("lab.yaml");
+    let named = |ids: &[&str]| -> Vec<String> { ids.iter().map(|s| s.to_string()).collect() };
+    let both = goal(&world, &["in_drawer(black)", "on(black, yellow)"]);
+    assert!(search(&world, &both, 500).is_err());
+    let (part, found) = satisfiable_part(&world, &both, &named(&["black", "yellow"])).unwrap();
+    assert_eq!(part.texts(), ["on(black, yellow)"]);
+    check(&world, &found.steps).unwrap();
+    // No part without green's literal covers green: nothing is kept.
+    let crowded = goal(&world, &["on(red, blue)", "on(green, blue)"]);
+    assert!(satisfiable_part(&world, &crowded, &named(&["red", "green", "blue"])).is_none());
 }

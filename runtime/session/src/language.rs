@@ -110,6 +110,24 @@ impl Language {
         )?)
     }
 
+    /// `text` with each word that is another spelling of one of `objects`' ids (`grey`
+    /// for `gray`, by [`drom_language::ground`]) written as the id: what the router
+    /// reads, and so what the planner is given.
+    pub fn respell(
+        &self,
+        skills: &SkillSet,
+        objects: &[SceneObject],
+        text: &str,
+    ) -> Result<String, SessionError> {
+        let grounded = drom_language::ground(skills, &self.encoder, objects, text)?;
+        Ok(grounded
+            .aliases
+            .iter()
+            .fold(text.to_owned(), |text, (word, id)| {
+                drom_language::respell(&text, word, id)
+            }))
+    }
+
     /// Embeddings of the request and of every example query, cached: the scope check and
     /// the ranking of one request share them, and example queries repeat across requests.
     fn embed(&self, request: &str, examples: &[Example]) -> Option<(Vec<f32>, Vec<Vec<f32>>)> {

@@ -176,9 +176,11 @@ pub enum PlannerChoice {
         /// The model name the server knows.
         model: String,
         /// Bearer token, if the server wants one.
-        api_key: Option<String>,
+        api_key: Option<drom_planner::ApiKey>,
         /// Per request; retried twice.
         timeout: Duration,
+        /// Send the token over plain http to another machine.
+        insecure: bool,
     },
 }
 
@@ -195,15 +197,21 @@ pub struct PlannerOptions {
 
 impl PlannerChoice {
     /// An OpenAI-compatible server at `base_url`; its bearer token, if any, from
-    /// `DROM_LLM_API_KEY` or else `OPENAI_API_KEY`.
-    pub fn http_from_env(base_url: String, model: String, timeout: Duration) -> PlannerChoice {
+    /// `DROM_LLM_API_KEY`, or `OPENAI_API_KEY` for OpenAI's own host only
+    /// ([`drom_planner::api_key_for`]). With a token, plain http to another machine is
+    /// refused unless `insecure`.
+    pub fn http_from_env(
+        base_url: String,
+        model: String,
+        timeout: Duration,
+        insecure: bool,
+    ) -> PlannerChoice {
         PlannerChoice::Http {
+            api_key: drom_planner::api_key_for(&base_url, |name| std::env::var(name).ok()),
             base_url,
             model,
-            api_key: std::env::var("DROM_LLM_API_KEY")
-                .or_else(|_| std::env::var("OPENAI_API_KEY"))
-                .ok(),
             timeout,
+            insecure,
         }
     }
 }
@@ -217,13 +225,20 @@ impl PlannerOptions {
                 model,
                 api_key,
                 timeout,
-            } => Box::new(OpenAiHttp {
-                base_url: base_url.clone(),
-                model: model.clone(),
-                api_key: api_key.clone(),
-                timeout: *timeout,
-                retries: 2,
-            }),
+                insecure,
+            } => {
+                if api_key.is_some() {
+                    drom_planner::check_transport(base_url, *insecure)?;
+                }
+                Box::new(OpenAiHttp {
+                    base_url: base_url.clone(),
+                    model: model.clone(),
+                    api_key: api_key.clone(),
+                    timeout: *timeout,
+                    retries: 2,
+                    insecure: *insecure,
+                })
+            }
             PlannerChoice::Embedded { path } => Box::new(Embedded::load(path)?),
         };
         let mut planner = Planner::new(backend);
@@ -430,11 +445,13 @@ impl Pipeline<'_> {
             .disabled
             .contains(&drom_language::Guard::Question)
             && drom_language::asks_rather_than_requests(text).is_some();
+        // The planner reads the request as routed: `grey` written as the scene's `gray`.
+        let routed_text = classified.text.as_str();
         let planned = self.planner.with(|planner| {
             if asks {
-                planner.answer(text, world, Some(self.language))
+                planner.answer(routed_text, world, Some(self.language))
             } else {
-                planner.plan(text, world, Some(self.language))
+                planner.plan(routed_text, world, Some(self.language))
             }
         })??;
         scripted.planner = Some(planned.backend.clone());
