@@ -40,6 +40,27 @@ impl Default for Limits {
     }
 }
 
+/// A rhai engine with `limits`, no modules (`import` and `eval` are not symbols), and
+/// `print` / `debug` discarded until the caller routes them: the settings every script
+/// DROM runs shares, task scripts and `success.rhai` alike.
+pub(crate) fn sandboxed(limits: Limits) -> Engine {
+    let mut engine = Engine::new();
+    engine
+        .set_optimization_level(OptimizationLevel::None)
+        .set_max_operations(limits.max_operations)
+        .set_max_call_levels(limits.max_call_levels)
+        .set_max_string_size(limits.max_string_len)
+        .set_max_array_size(limits.max_array_len)
+        .set_max_map_size(limits.max_map_len)
+        .set_max_expr_depths(64, 32)
+        .set_module_resolver(rhai::module_resolvers::DummyModuleResolver::new());
+    engine.disable_symbol("eval");
+    engine.disable_symbol("import");
+    engine.on_print(|_| {});
+    engine.on_debug(|_, _, _| {});
+    engine
+}
+
 /// What went wrong, and where.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum ErrorKind {
@@ -326,19 +347,7 @@ impl ScriptHost {
     }
 
     fn engine<E: Executor + 'static>(&self, state: Arc<Mutex<RunState<E>>>) -> Engine {
-        let mut engine = Engine::new();
-        let limits = self.limits;
-        engine
-            .set_optimization_level(OptimizationLevel::None)
-            .set_max_operations(limits.max_operations)
-            .set_max_call_levels(limits.max_call_levels)
-            .set_max_string_size(limits.max_string_len)
-            .set_max_array_size(limits.max_array_len)
-            .set_max_map_size(limits.max_map_len)
-            .set_max_expr_depths(64, 32)
-            .set_module_resolver(rhai::module_resolvers::DummyModuleResolver::new());
-        engine.disable_symbol("eval");
-        engine.disable_symbol("import");
+        let mut engine = sandboxed(self.limits);
 
         let printed = state.clone();
         engine.on_print(move |text| lock(&printed).output.push(text.to_string()));

@@ -22,6 +22,8 @@ use std::sync::{Arc, Mutex};
 
 use rhai::{AST, Dynamic, Engine, EvalAltResult, Map, Scope};
 
+use crate::engine::{Limits, sandboxed};
+
 /// Why a skill failed, as the paper's failure analysis has it.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash)]
 pub enum FailureCategory {
@@ -95,13 +97,35 @@ struct WaitState {
     calls: usize,
     /// The wait the script asked for and that has not been performed yet.
     pending: Option<f64>,
+    /// What the script printed, in order (never the process's stdout: `drom --json dev`
+    /// writes one JSON event per line there).
+    printed: Vec<String>,
 }
 
+/// The sandbox of a check: the task scripts' settings, tighter on operations.
+pub const SUCCESS_LIMITS: Limits = Limits {
+    max_operations: 100_000,
+    max_call_levels: 16,
+    max_string_len: 10_000,
+    max_array_len: 10_000,
+    max_map_len: 1_000,
+};
+
 fn engine(state: Arc<Mutex<WaitState>>) -> Engine {
-    let mut engine = Engine::new();
-    engine.set_max_operations(100_000);
-    engine.set_max_call_levels(16);
-    engine.disable_symbol("eval");
+    let mut engine = sandboxed(SUCCESS_LIMITS);
+    let printed = Arc::clone(&state);
+    engine.on_print(move |text| {
+        if let Ok(mut state) = printed.lock() {
+            state.printed.push(text.to_string());
+        }
+    });
+    let debugged = Arc::clone(&state);
+    engine.on_debug(move |text, _, position| {
+        if let Ok(mut state) = debugged.lock() {
+            let line = position.line().unwrap_or(0);
+            state.printed.push(format!("[debug line {line}] {text}"));
+        }
+    });
     engine.register_fn("pass", || -> Map {
         let mut map = Map::new();
         map.insert("ok".into(), true.into());
@@ -199,9 +223,17 @@ impl SuccessCheck {
             if let Ok(mut state) = state.lock() {
                 state.calls = 0;
                 state.pending = None;
+                state.printed.clear();
             }
             let result = engine.eval_ast_with_scope::<Dynamic>(&mut scope, &self.ast);
             let pending = state.lock().ok().and_then(|s| s.pending);
+            if pending.is_none()
+                && let Ok(state) = state.lock()
+            {
+                for line in &state.printed {
+                    tracing::info!(check = %self.name, "{line}");
+                }
+            }
             match (result, pending) {
                 (Err(_), Some(seconds)) => {
                     let snapshot = wait(seconds)?;
@@ -338,6 +370,24 @@ mod tests {
         let (verdict, waits) = check(source, json!({}), json!({}));
         assert_eq!(verdict, Ok(Verdict::Success));
         assert_eq!(waits, [5.0]);
+    }
+
+    #[test]
+    fn a_check_cannot_import_grow_without_bound_or_print_to_stdout() {
+        let import = SuccessCheck::compile("import.rhai", r#"import "os" as os; pass()"#);
+        assert!(import.is_err(), "import must not compile");
+        let doubling = r#"let s = "x"; loop { s += s; } pass()"#;
+        let (verdict, _) = check(doubling, json!({}), json!({}));
+        let error = verdict.unwrap_err();
+        assert!(
+            error.contains("too large") || error.contains("Length"),
+            "{error}"
+        );
+        let state = Arc::new(Mutex::new(WaitState::default()));
+        let engine = engine(Arc::clone(&state));
+        engine.run(r#"print("held"); debug("lifted");"#).unwrap();
+        let printed = state.lock().unwrap().printed.clone();
+        assert_eq!(printed, ["held", "[debug line 1] \"lifted\""]);
     }
 
     #[test]

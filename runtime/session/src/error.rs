@@ -36,4 +36,36 @@ pub enum SessionError {
     /// The planner could not be used.
     #[error("planner: {0}")]
     Planner(String),
+    /// A bug: code below panicked. The session catches it and serves on.
+    #[error("internal error (a bug; the session serves on): {0}")]
+    Panicked(String),
+}
+
+/// Runs `f`, turning a panic into [`SessionError::Panicked`] with its message, so that one
+/// request or reload that hits a bug does not end a session.
+pub fn guarded<T>(f: impl FnOnce() -> Result<T, SessionError>) -> Result<T, SessionError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(f)).unwrap_or_else(|payload| {
+        let message = payload
+            .downcast_ref::<&str>()
+            .map(|s| (*s).to_string())
+            .or_else(|| payload.downcast_ref::<String>().cloned())
+            .unwrap_or_else(|| "a panic without a message".to_string());
+        Err(SessionError::Panicked(message))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_panic_becomes_an_error_with_its_message() {
+        let caught = guarded::<()>(|| panic!("horizon 0 in {}", "pick_cube"));
+        let text = caught.unwrap_err().to_string();
+        assert!(
+            text.contains("horizon 0 in pick_cube") && text.contains("serves on"),
+            "{text}"
+        );
+        assert_eq!(guarded(|| Ok(3)).unwrap(), 3);
+    }
 }

@@ -56,7 +56,7 @@ mod sim;
 mod sources;
 mod training;
 
-pub use error::SessionError;
+pub use error::{SessionError, guarded};
 pub use home::{DATA_SEED, DEFAULT_MODEL, Home, RELEASE_MODEL};
 pub use language::{DEFAULT_OBJECTS, Language, SCOPE_ALPHA, named_cubes};
 pub use live::{

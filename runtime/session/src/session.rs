@@ -547,14 +547,16 @@ impl Session {
     pub fn reload(&self, trigger: &str, paths: usize) -> Reload {
         let _serial = lock(&self.rebuilding);
         let previous = self.snapshot();
-        let result = rebuild(
-            Some(&previous),
-            &self.config.skills_dir,
-            &self.config.robots_dir,
-            &self.encoder,
-            &self.config.router,
-            &self.config.home,
-        );
+        let result = crate::error::guarded(|| {
+            rebuild(
+                Some(&previous),
+                &self.config.skills_dir,
+                &self.config.robots_dir,
+                &self.encoder,
+                &self.config.router,
+                &self.config.home,
+            )
+        });
         let reload = match result {
             Ok(rebuilt) => {
                 let swap_started = Instant::now();
@@ -618,12 +620,12 @@ impl Session {
     /// A request or a `:command`, on the generation current when it arrives.
     pub fn answer(&self, line: &str) -> Answer {
         let generation = self.snapshot();
-        let result = match line.strip_prefix(':') {
+        let result = crate::error::guarded(|| match line.strip_prefix(':') {
             Some(command) => self.command(&generation, command).map(Answer::Command),
             None => self
                 .request(&generation, line)
                 .map(|a| Answer::Request(Box::new(a))),
-        };
+        });
         result.unwrap_or_else(|error| Answer::Failed {
             input: line.to_string(),
             version: generation.version,

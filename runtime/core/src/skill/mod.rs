@@ -449,15 +449,21 @@ pub fn load_skill(folder: &Path, robots: &RobotSet) -> Result<Skill, Error> {
 /// The optional file of requests a skill must not take alone.
 pub const COUNTER_EXAMPLES_FILE: &str = "counter_examples.txt";
 
+/// Fewest utterances a skill may have: the router keeps some as examples and holds the
+/// others back to calibrate its conformal threshold, so one is not enough.
+pub const MIN_UTTERANCES: usize = 2;
+
 /// Reads `utterances.txt`: one request per line; blank lines and `#` comments skipped.
 pub fn load_utterances(path: &Path) -> Result<Vec<String>, Error> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, "cannot read", e))?;
     let utterances = request_lines(&text);
-    if utterances.is_empty() {
+    if utterances.len() < MIN_UTTERANCES {
         return Err(Error::invalid(
             Location::file(path),
-            "at least one utterance (one request per line)",
-            "none",
+            format!(
+                "at least {MIN_UTTERANCES} utterances, one request per line (the router calibrates on some of them)"
+            ),
+            utterances.len().to_string(),
         ));
     }
     Ok(utterances)
@@ -686,6 +692,53 @@ augmentation:
             Some("count"),
             "invalid type",
         );
+        // Numbers that would exhaust memory or time are refused with their bound.
+        check(
+            |d| replace(&d.join("skill.yaml"), "count: 8", "count: 3000000000"),
+            "skill.yaml",
+            Some(7),
+            Some("count"),
+            "1 to 100000 trajectories",
+        );
+        check(
+            |d| {
+                replace(
+                    &d.join("skill.yaml"),
+                    "count: 8",
+                    "count: 8\n  max_attempts: 1000000000000",
+                )
+            },
+            "skill.yaml",
+            Some(8),
+            Some("max_attempts"),
+            "1 to 10000 draws",
+        );
+        check(
+            |d| {
+                replace(
+                    &d.join("skill.yaml"),
+                    "augmentation:",
+                    "dmp:\n  dt_s: 0.000000001\naugmentation:",
+                )
+            },
+            "skill.yaml",
+            Some(7),
+            Some("dt_s"),
+            "0.0001 to 0.05 s",
+        );
+        check(
+            |d| {
+                replace(
+                    &d.join("skill.yaml"),
+                    "augmentation:",
+                    "dmp:\n  n_basis: 1000000\naugmentation:",
+                )
+            },
+            "skill.yaml",
+            Some(7),
+            Some("n_basis"),
+            "2 to 2000 basis functions",
+        );
         check(
             |d| replace(&d.join("skill.yaml"), "x: [0.3, 0.4]", "x: [0.4, 0.3]"),
             "skill.yaml",
@@ -839,7 +892,14 @@ augmentation:
             "utterances.txt",
             None,
             None,
-            "at least one utterance",
+            "at least 2 utterances",
+        );
+        check(
+            |d| std::fs::write(d.join("utterances.txt"), "pick up the cube\n").unwrap(),
+            "utterances.txt",
+            None,
+            None,
+            "found 1",
         );
         check(
             |d| std::fs::remove_file(d.join("utterances.txt")).unwrap(),

@@ -218,13 +218,23 @@ pub(super) fn validate_spec(
     Ok(spec)
 }
 
+/// Most basis functions per DMP dimension.
+pub const MAX_N_BASIS: usize = 2_000;
+/// Smallest DMP integration step, seconds (a step written in the wrong unit would
+/// otherwise build forcing tables of millions of rows).
+pub const MIN_DT_S: f64 = 1e-4;
+/// Most augmented trajectories per skill.
+pub const MAX_AUGMENTED: usize = 100_000;
+/// Most draws per augmented trajectory.
+pub const MAX_ATTEMPTS: usize = 10_000;
+
 /// The `dmp:` section: gains, basis functions, the integration step.
 fn validate_dmp(path: &Path, text: &str, d: &DmpFile) -> Result<DmpSettings, Error> {
     let dmp_at = |field: &str| field_location(path, text, &[Step::Key("dmp")], field);
-    if d.n_basis < 2 {
+    if !(2..=MAX_N_BASIS).contains(&d.n_basis) {
         return Err(Error::invalid(
             dmp_at("n_basis"),
-            "at least 2 basis functions",
+            format!("2 to {MAX_N_BASIS} basis functions"),
             d.n_basis.to_string(),
         ));
     }
@@ -236,10 +246,10 @@ fn validate_dmp(path: &Path, text: &str, d: &DmpFile) -> Result<DmpSettings, Err
         d.dt_s,
         "a positive integration step in seconds",
     )?;
-    if d.dt_s > 0.05 {
+    if !(MIN_DT_S..=0.05).contains(&d.dt_s) {
         return Err(Error::invalid(
             dmp_at("dt_s"),
-            "an integration step of at most 0.05 s",
+            format!("an integration step of {MIN_DT_S} to 0.05 s"),
             d.dt_s.to_string(),
         ));
     }
@@ -267,18 +277,18 @@ fn validate_augmentation(
     anchor: Frame,
 ) -> Result<AugmentationSettings, Error> {
     let aug_at = |field: &str| field_location(path, text, &[Step::Key("augmentation")], field);
-    if aug.count == 0 {
+    if !(1..=MAX_AUGMENTED).contains(&aug.count) {
         return Err(Error::invalid(
             aug_at("count"),
-            "a positive number of trajectories",
-            "0",
+            format!("1 to {MAX_AUGMENTED} trajectories"),
+            aug.count.to_string(),
         ));
     }
-    if aug.max_attempts == 0 {
+    if !(1..=MAX_ATTEMPTS).contains(&aug.max_attempts) {
         return Err(Error::invalid(
             aug_at("max_attempts"),
-            "a positive number of draws",
-            "0",
+            format!("1 to {MAX_ATTEMPTS} draws per trajectory"),
+            aug.max_attempts.to_string(),
         ));
     }
     let ranges_at = [Step::Key("augmentation"), Step::Key("objects")];
