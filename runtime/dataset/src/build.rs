@@ -289,6 +289,17 @@ fn entry_stem(id: &str, replayed: bool) -> String {
     }
 }
 
+/// One writer of a data file and its manifest at a time: the pair is written under the
+/// folder's lock, so two processes on one `DROM_HOME` never interleave them.
+fn lock(dir: &std::path::Path, doing: &str) -> Result<drom_core::fs::FolderLock, DatasetError> {
+    Ok(drom_core::fs::FolderLock::acquire(dir, doing, |holder| {
+        tracing::warn!(
+            "waiting for {holder} to finish writing in {}",
+            dir.display()
+        );
+    })?)
+}
+
 fn entry_paths(cache: &Cache, id: &str, key: &str) -> (PathBuf, PathBuf) {
     let stem = format!("{id}-{}", &key[..16]);
     let dir = cache.entries_dir();
@@ -370,6 +381,10 @@ fn write_entry(
         demo_index: samples.demo_index.iter().map(|&d| d as u32).collect(),
     };
     let (data_path, json_path) = entry_paths(cache, id, key);
+    let _writer = lock(
+        &cache.entries_dir(),
+        &format!("writing the dataset of {id}"),
+    )?;
     atomic_write(&data_path, &dataset.to_bytes(&data_path)?)?;
     let json = serde_json::to_vec_pretty(manifest).map_err(|e| DatasetError::Format {
         path: json_path.clone(),
@@ -502,6 +517,7 @@ fn assemble(manifest: &Manifest, cache: &Cache) -> Result<(), DatasetError> {
         all.demo_index.extend_from_slice(&part.demo_index);
     }
     let path = cache.dataset_path();
+    let _writer = lock(&cache.datasets_dir(), "writing the combined dataset")?;
     atomic_write(&path, &all.to_bytes(&path)?)?;
     let json = serde_json::to_vec_pretty(manifest).map_err(|e| DatasetError::Format {
         path: cache.manifest_path(),

@@ -50,6 +50,14 @@ pub fn save(
     manifest: &CheckpointManifest,
 ) -> Result<(), DiffusionError> {
     std::fs::create_dir_all(dir).map_err(|e| DiffusionError::io(dir, e))?;
+    // One writer of a checkpoint's files at a time.
+    let _writer = drom_core::fs::FolderLock::acquire(dir, "saving a checkpoint", |holder| {
+        eprintln!(
+            "waiting for {holder} to finish saving into {}",
+            dir.display()
+        );
+    })
+    .map_err(|e| checkpoint_error(dir, e.to_string()))?;
     let weights = weights_bytes(dir, model)?;
     let manifest = &CheckpointManifest {
         weights_sha256: Some(drom_core::hash::hash_bytes(&weights)),

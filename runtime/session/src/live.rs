@@ -317,6 +317,13 @@ pub fn untrained_skills(registry: &Registry, model: &Path) -> Option<Vec<String>
 /// it as `<name>.previous`, for comparing before and after.
 pub fn swap_in(staging: &Path, model: &Path) -> Result<(), SessionError> {
     let failed = |what: String| move |e: std::io::Error| SessionError::Io(format!("{what}: {e}"));
+    // The two renames under the models folder's lock: no other writer between them.
+    let parent = model.parent().unwrap_or(Path::new("."));
+    let _writer =
+        drom_core::fs::FolderLock::acquire(parent, "swapping a checkpoint in", |holder| {
+            tracing::warn!("waiting for {holder} to finish in {}", parent.display());
+        })
+        .map_err(|e| SessionError::Io(e.to_string()))?;
     if !model.exists() {
         return std::fs::rename(staging, model).map_err(failed(format!(
             "cannot move {} into place",
