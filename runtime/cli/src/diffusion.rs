@@ -5,6 +5,7 @@ use std::io::IsTerminal;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use anyhow::{Context, anyhow, bail};
@@ -17,6 +18,7 @@ use drom_language::Encoder;
 use drom_session::{GenerateRequest, Home, Known, Served, Start, TrainJob, Trained};
 use indicatif::ProgressBar;
 use serde_json::json;
+use signal_hook::consts::SIGINT;
 
 use crate::Cli;
 use crate::load::{load_reporting, progress_bar};
@@ -160,6 +162,10 @@ struct Bar {
     last_loss: f32,
     /// Without a terminal the bar draws nothing; epoch lines then go to stderr as text.
     plain: bool,
+    /// Set by the first Ctrl-C: the run stops after the step under way and is saved.
+    interrupted: Arc<AtomicBool>,
+    /// Whether the stop was announced.
+    announced: AtomicBool,
 }
 
 impl Bar {
@@ -173,6 +179,17 @@ impl Bar {
 }
 
 impl TrainObserver for Bar {
+    fn should_stop(&self) -> bool {
+        let stop = self.interrupted.load(Ordering::Relaxed);
+        if stop && !self.announced.swap(true, Ordering::Relaxed) {
+            self.line(
+                "Ctrl-C: stopping after this step and saving the checkpoint (Ctrl-C again quits without saving)"
+                    .to_string(),
+            );
+        }
+        stop
+    }
+
     fn on_start(&mut self, planned_steps: usize, parameters: usize) {
         self.bar.set_length(planned_steps as u64);
         self.line(format!(
@@ -238,6 +255,12 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
             Known::Served
         },
     };
+    // The first Ctrl-C ends the run after its step and saves it; a second one quits.
+    let interrupted = Arc::new(AtomicBool::new(false));
+    signal_hook::flag::register_conditional_shutdown(SIGINT, 130, Arc::clone(&interrupted))
+        .context("cannot handle Ctrl-C")?;
+    signal_hook::flag::register(SIGINT, Arc::clone(&interrupted))
+        .context("cannot handle Ctrl-C")?;
     let bar = progress_bar(cli, 1, "training");
     let started = Instant::now();
     let mut observer = Bar {
@@ -246,6 +269,8 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         started,
         last_loss: f32::NAN,
         plain: !cli.json && !std::io::stderr().is_terminal(),
+        interrupted: Arc::clone(&interrupted),
+        announced: AtomicBool::new(false),
     };
     // Augmenting the datasets that are missing can take minutes before the first step.
     let n_skills = loaded.skills.skills.len();
@@ -312,6 +337,13 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         );
         println!(
             "checkpoint {} (loss curve: loss.csv, loss.png)",
+            dir.display()
+        );
+    }
+    if interrupted.load(Ordering::Relaxed) {
+        eprintln!(
+            "interrupted and saved at step {}; continue the run with `drom train --resume --model {}`",
+            ckpt.steps,
             dir.display()
         );
     }

@@ -38,6 +38,11 @@ pub trait TrainObserver {
     fn on_start(&mut self, _planned_steps: usize, _parameters: usize) {}
     fn on_step(&mut self, _step: usize, _loss: f32, _learning_rate: f64) {}
     fn on_epoch(&mut self, _record: &EpochRecord) {}
+    /// Asked after every step: true ends the run there (Ctrl-C), with its epoch recorded
+    /// and its state returned for saving, as when the time budget runs out.
+    fn should_stop(&self) -> bool {
+        false
+    }
 }
 
 /// Observes nothing.
@@ -104,6 +109,8 @@ pub enum StopReason {
     Epochs,
     TimeBudget,
     EarlyStopping,
+    /// [`TrainObserver::should_stop`] said so.
+    Interrupted,
 }
 
 pub struct TrainOutcome {
@@ -387,6 +394,10 @@ pub fn train(
                 stop = StopReason::TimeBudget;
                 break;
             }
+            if observer.should_stop() {
+                stop = StopReason::Interrupted;
+                break;
+            }
         }
         let sampled = average.as_ref().map_or(&model, WeightAverage::model);
         record_epoch(
@@ -403,7 +414,7 @@ pub fn train(
             started,
         );
         let improved = consider_best(&mut best, &history, sampled);
-        if stop == StopReason::TimeBudget {
+        if matches!(stop, StopReason::TimeBudget | StopReason::Interrupted) {
             break;
         }
         if improved {

@@ -202,6 +202,51 @@ fn alpha_bar_decreases_monotonically() {
     }
 }
 
+/// Stops the run after `after` steps, as Ctrl-C does.
+struct StopAfter {
+    after: usize,
+    steps: usize,
+}
+
+impl drom_diffusion::TrainObserver for StopAfter {
+    fn on_step(&mut self, step: usize, _loss: f32, _learning_rate: f64) {
+        self.steps = step;
+    }
+    fn should_stop(&self) -> bool {
+        self.steps >= self.after
+    }
+}
+
+#[test]
+fn an_interrupted_run_stops_at_the_step_and_returns_what_it_learned() {
+    let set = training_set(4);
+    let mut config = Config::tiny();
+    config.train.epochs = 50;
+    config.train.batch_size = 1;
+    let options = || TrainOptions {
+        device: device(),
+        time_budget: None,
+        resume: None,
+        init: None,
+        keep: None,
+        learn_only: None,
+    };
+    let mut observer = StopAfter { after: 6, steps: 0 };
+    let outcome = train(&set, &config, options(), &mut observer).unwrap();
+    assert_eq!(outcome.stop, drom_diffusion::StopReason::Interrupted);
+    let last = outcome.history.last().unwrap();
+    assert_eq!(last.step, 6, "it stops at the step it was asked at");
+    assert!(
+        outcome.history.len() < 50,
+        "{} epochs",
+        outcome.history.len()
+    );
+    assert!(
+        !outcome.optimizer.is_empty(),
+        "the optimiser state is there to resume from"
+    );
+}
+
 #[test]
 fn training_overfits_four_trajectories() {
     let set = training_set(4);
