@@ -61,6 +61,18 @@ pub enum BackendError {
     },
 }
 
+impl BackendError {
+    /// Whether the backend can answer no more requests (the embedded model's worker
+    /// thread died): loading it again is the way on.
+    pub fn is_gone(&self) -> bool {
+        #[cfg(feature = "embedded")]
+        if let BackendError::Local(drom_llm::LlmError::WorkerGone) = self {
+            return true;
+        }
+        false
+    }
+}
+
 /// A language model that answers chat messages under a constraint.
 pub trait Backend: Send + Sync {
     /// `embedded llama.cpp: SmolLM2 135M Instruct`, for script headers and reports.

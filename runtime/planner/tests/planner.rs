@@ -595,3 +595,17 @@ fn a_single_skill_request_is_judged_where_its_skill_can_run() {
         "{drawer:?}"
     );
 }
+
+#[test]
+fn only_a_dead_model_worker_counts_as_gone() {
+    let gone = drom_planner::BackendError::Local(drom_llm::LlmError::WorkerGone);
+    assert!(
+        gone.is_gone(),
+        "the session loads the model again after this"
+    );
+    let http = drom_planner::BackendError::Http {
+        url: "https://example.com/v1".into(),
+        reason: "HTTP 500".into(),
+    };
+    assert!(!http.is_gone());
+}

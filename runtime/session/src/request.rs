@@ -280,6 +280,15 @@ impl LazyPlanner {
             .ok_or_else(|| SessionError::Planner("the planner did not load".to_string()))
     }
 
+    /// Drops the loaded planner: the next request loads it again (after its model's
+    /// worker thread died, every later call would fail the same way).
+    pub fn forget(&self) {
+        *self
+            .loaded
+            .lock()
+            .unwrap_or_else(|poison| poison.into_inner()) = None;
+    }
+
     /// The backend's description, when it is loaded.
     pub fn describe(&self) -> Option<String> {
         self.loaded
@@ -453,7 +462,15 @@ impl Pipeline<'_> {
             } else {
                 planner.plan(routed_text, world, Some(self.language))
             }
-        })??;
+        })?;
+        if planned
+            .as_ref()
+            .is_err_and(drom_planner::BackendError::is_gone)
+        {
+            tracing::warn!("the planner's model stopped; it is loaded again on the next request");
+            self.planner.forget();
+        }
+        let planned = planned?;
         scripted.planner = Some(planned.backend.clone());
         match &planned.decision {
             Decision::Plan(plan) => {

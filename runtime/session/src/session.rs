@@ -511,7 +511,18 @@ impl Session {
             events.push(Event::Reload(self.reload("watch", rebuild.len())));
         }
         for script in scripts {
-            events.push(Event::Script(self.run_script(&self.snapshot(), &script)));
+            let generation = self.snapshot();
+            let report = crate::error::guarded(|| Ok(self.run_script(&generation, &script)))
+                .unwrap_or_else(|panicked| ScriptReport {
+                    script: script.display().to_string(),
+                    version: generation.version,
+                    ok: false,
+                    error: Some(panicked.to_string()),
+                    lines: Vec::new(),
+                    calls: Vec::new(),
+                    output: Vec::new(),
+                });
+            events.push(Event::Script(report));
         }
         events
     }
