@@ -293,6 +293,25 @@ impl drom_diffusion::TrainObserver for Progress {
     }
 }
 
+/// Where a dev session's fine-tunes go: this home's `default`, unless the session's skills
+/// (`session`) lack some that the checkpoint it starts from knows (`known`): a session on
+/// a subset of the skills would otherwise fine-tune `default` down to that subset. Then a
+/// checkpoint of that skills folder's own, `dev-<hash of its path>`, which the session
+/// also serves once it exists.
+pub fn fine_tune_dir(
+    home: &Home,
+    skills_dir: &Path,
+    known: &[String],
+    session: &[String],
+) -> PathBuf {
+    if known.iter().all(|id| session.contains(id)) {
+        return home.default_model_dir();
+    }
+    let folder = std::fs::canonicalize(skills_dir).unwrap_or_else(|_| skills_dir.to_path_buf());
+    let key = drom_core::hash::hash_bytes(folder.to_string_lossy().as_bytes());
+    home.model_dir(&format!("dev-{}", &key[..12]))
+}
+
 /// Skills the checkpoint in `model` was not trained on as they are now (new or changed
 /// since); `None` without a checkpoint.
 pub fn untrained_skills(registry: &Registry, model: &Path) -> Option<Vec<String>> {
@@ -350,4 +369,41 @@ pub fn sibling(dir: &Path, suffix: &str) -> PathBuf {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
     dir.with_file_name(format!("{name}.{suffix}"))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_session_on_a_subset_of_the_skills_fine_tunes_its_own_checkpoint() {
+        let root = tempfile::tempdir().unwrap();
+        let home = Home::at(root.path());
+        let ids = |names: &[&str]| -> Vec<String> { names.iter().map(|s| s.to_string()).collect() };
+        let all = ids(&["pick_cube", "stack_cube", "button"]);
+        let folder = root.path().join("skills");
+        // Every skill the checkpoint knows is here (and a new one): `default` learns it.
+        let more = ids(&["pick_cube", "stack_cube", "button", "wave"]);
+        assert_eq!(
+            fine_tune_dir(&home, &folder, &all, &more),
+            home.default_model_dir()
+        );
+        // A subset would drop what it lacks from `default`: its own checkpoint instead.
+        let subset = ids(&["pick_cube"]);
+        let own = fine_tune_dir(&home, &folder, &all, &subset);
+        assert_ne!(own, home.default_model_dir());
+        assert!(
+            own.file_name()
+                .unwrap()
+                .to_string_lossy()
+                .starts_with("dev-")
+        );
+        assert_eq!(
+            own,
+            fine_tune_dir(&home, &folder, &all, &subset),
+            "keyed by the folder"
+        );
+        let elsewhere = fine_tune_dir(&home, &root.path().join("other"), &all, &subset);
+        assert_ne!(own, elsewhere);
+    }
 }

@@ -498,8 +498,31 @@ impl Session {
     }
 
     /// The checkpoint served: this home's own, else the release one.
+    /// The checkpoint served: this session's own fine-tunes when its skills are a subset
+    /// ([`crate::live::fine_tune_dir`]) and one exists, else this home's.
     fn model_dir(&self) -> PathBuf {
-        self.config.home.served_model_dir()
+        let served = self.config.home.served_model_dir();
+        let own = self.fine_tune_dir(&self.snapshot().registry, &served);
+        if own.join("manifest.json").is_file() {
+            own
+        } else {
+            served
+        }
+    }
+
+    /// Where a fine-tune of `registry`'s skills is written, judged against the skills
+    /// the home's checkpoint `home_model` knows.
+    fn fine_tune_dir(&self, registry: &crate::Registry, home_model: &Path) -> PathBuf {
+        let known: Vec<String> = drom_diffusion::checkpoint::read_manifest(home_model)
+            .map(|m| m.skills.iter().map(|s| s.id.clone()).collect())
+            .unwrap_or_default();
+        let session: Vec<String> = registry
+            .skills
+            .skills
+            .iter()
+            .map(|s| s.spec.id.0.clone())
+            .collect();
+        crate::live::fine_tune_dir(&self.config.home, &self.config.skills_dir, &known, &session)
     }
 
     /// Acts once on a burst of changed paths: one rebuild when anything under skills/ or
@@ -938,8 +961,9 @@ impl Session {
                 from.display()
             ))
         })?;
-        // The result is this home's own checkpoint, whichever one it starts from.
-        let model = self.config.home.default_model_dir();
+        // The result is this home's own checkpoint (or, for a subset of the skills, this
+        // skills folder's own), whichever one it starts from.
+        let model = self.fine_tune_dir(&generation.registry, &self.config.home.served_model_dir());
         let mut slot = lock(&self.training);
         if let Some(running) = slot.as_ref().filter(|t| !t.finished) {
             return Err(SessionError::Training(format!(
