@@ -234,27 +234,22 @@ fn watch(
 ) -> anyhow::Result<notify::RecommendedWatcher> {
     let watched: Vec<PathBuf> = folders.to_vec();
     let mut watcher = notify::recommended_watcher(move |event: notify::Result<notify::Event>| {
-        match event {
+        let changed = match event {
             // The kernel's queue overflowed (or the watcher failed): changes may have been
             // missed, so every watched folder counts as changed and the rebuild rescans.
             Ok(event) if event.need_rescan() => {
                 tracing::warn!("file events were dropped; rescanning every watched folder");
-                for dir in &watched {
-                    let _ = events.send(dir.clone());
-                }
+                watched.clone()
             }
             Err(error) => {
                 tracing::warn!("watching files: {error}; rescanning every watched folder");
-                for dir in &watched {
-                    let _ = events.send(dir.clone());
-                }
+                watched.clone()
             }
-            Ok(event) if !matches!(event.kind, notify::EventKind::Access(_)) => {
-                for path in event.paths {
-                    let _ = events.send(path);
-                }
-            }
-            Ok(_) => {}
+            Ok(event) if !matches!(event.kind, notify::EventKind::Access(_)) => event.paths,
+            Ok(_) => Vec::new(),
+        };
+        for path in changed {
+            let _ = events.send(path);
         }
     })
     .context("cannot start watching files")?;

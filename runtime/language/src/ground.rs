@@ -110,6 +110,15 @@ pub struct Grounded {
     pub missing: Option<NoSuchObject>,
 }
 
+impl Grounded {
+    /// `text` with each alias written as the id it spells.
+    pub fn respelled(&self, text: &str) -> String {
+        self.aliases
+            .iter()
+            .fold(text.to_owned(), |text, (word, id)| respell(&text, word, id))
+    }
+}
+
 /// Grounds the words of `text` that qualify a noun of an argument kind ("the orange
 /// cube") in the scene's `objects`. A word that is no id and no modifier the skills'
 /// utterances use is, by its MiniLM similarity to the ids of that kind: another

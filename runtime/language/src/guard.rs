@@ -14,7 +14,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use drom_core::SceneObject;
 use drom_core::skill::{Skill, SkillSet, SlotRole};
 
-use crate::ground::{ground, respell};
+use crate::ground::ground;
 use crate::{Argument, Decision, Encoder, LanguageError, PlannerReason, Router, Routing};
 
 /// A routed request with the arguments of the skill it routes to.
@@ -178,10 +178,7 @@ pub fn classify(
         true => ground(skills, encoder, objects, text)?,
         false => Default::default(),
     };
-    let text = &grounded
-        .aliases
-        .iter()
-        .fold(text.to_owned(), |text, (word, id)| respell(&text, word, id));
+    let text = &grounded.respelled(text);
     let embedding = crate::embed_requests(encoder, &[text])?
         .into_iter()
         .next()

@@ -293,11 +293,14 @@ impl OpenAiHttp {
         })
     }
 
+    /// The endpoint as given, userinfo included (the server may want it).
+    fn endpoint(&self) -> String {
+        format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
+    }
+
+    /// The endpoint as errors and reports name it: without userinfo.
     fn url(&self) -> String {
-        format!(
-            "{}/chat/completions",
-            without_userinfo(&self.base_url).trim_end_matches('/')
-        )
+        without_userinfo(&self.endpoint())
     }
 }
 
@@ -347,9 +350,7 @@ impl Backend for OpenAiHttp {
                 let backoff = Duration::from_millis(250 * (1 << attempt.min(4)));
                 std::thread::sleep(retry_after.take().unwrap_or(backoff));
             }
-            // The URL as given, userinfo included (the server may want it); errors name it
-            // without.
-            let endpoint = format!("{}/chat/completions", self.base_url.trim_end_matches('/'));
+            let endpoint = self.endpoint();
             let mut request = agent
                 .post(&endpoint)
                 .header("Content-Type", "application/json");

@@ -103,7 +103,7 @@ struct WaitState {
 }
 
 /// The sandbox of a check: the task scripts' settings, tighter on operations.
-pub const SUCCESS_LIMITS: Limits = Limits {
+const SUCCESS_LIMITS: Limits = Limits {
     max_operations: 100_000,
     max_call_levels: 16,
     max_string_len: 10_000,

@@ -119,13 +119,7 @@ impl Language {
         objects: &[SceneObject],
         text: &str,
     ) -> Result<String, SessionError> {
-        let grounded = drom_language::ground(skills, &self.encoder, objects, text)?;
-        Ok(grounded
-            .aliases
-            .iter()
-            .fold(text.to_owned(), |text, (word, id)| {
-                drom_language::respell(&text, word, id)
-            }))
+        Ok(drom_language::ground(skills, &self.encoder, objects, text)?.respelled(text))
     }
 
     /// Embeddings of the request and of every example query, cached: the scope check and

@@ -307,6 +307,11 @@ pub fn fine_tune_dir(
     if known.iter().all(|id| session.contains(id)) {
         return home.default_model_dir();
     }
+    subset_model_dir(home, skills_dir)
+}
+
+/// The checkpoint of a skills folder's own: `dev-<hash of its path>`.
+pub fn subset_model_dir(home: &Home, skills_dir: &Path) -> PathBuf {
     let folder = std::fs::canonicalize(skills_dir).unwrap_or_else(|_| skills_dir.to_path_buf());
     let key = drom_core::hash::hash_bytes(folder.to_string_lossy().as_bytes());
     home.model_dir(&format!("dev-{}", &key[..12]))

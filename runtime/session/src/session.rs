@@ -501,12 +501,11 @@ impl Session {
     /// The checkpoint served: this session's own fine-tunes when its skills are a subset
     /// ([`crate::live::fine_tune_dir`]) and one exists, else this home's.
     fn model_dir(&self) -> PathBuf {
-        let served = self.config.home.served_model_dir();
-        let own = self.fine_tune_dir(&self.snapshot().registry, &served);
+        let own = crate::live::subset_model_dir(&self.config.home, &self.config.skills_dir);
         if own.join("manifest.json").is_file() {
             own
         } else {
-            served
+            self.config.home.served_model_dir()
         }
     }
 
