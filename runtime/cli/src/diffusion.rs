@@ -77,9 +77,15 @@ pub struct TrainArgs {
     /// Stop after this long: `90s`, `5m`, `2h`.
     #[arg(long, value_parser = parse_duration)]
     time_budget: Option<Duration>,
-    /// Continue the run in `--model` (weights, optimiser state, loss history).
+    /// Continue the run in `--model` (weights, optimiser state, loss history): after
+    /// Ctrl-C, or after a crash from its last checkpoint.
     #[arg(long)]
     resume: bool,
+    /// Save the run this often while it trains (`10m`, `1h`; `0` at the end only). Each
+    /// save is a new generation of `--model`, switched in by one rename; the three newest
+    /// are kept. A run killed in between resumes from the last with `--resume`.
+    #[arg(long, value_parser = parse_interval, default_value = "10m")]
+    checkpoint_every: Interval,
     /// Training seed (overrides the config).
     #[arg(long)]
     seed: Option<u64>,
@@ -112,6 +118,18 @@ pub struct TrainArgs {
     /// a few millimetres.
     #[arg(long, requires = "init_from", conflicts_with = "relearn_all")]
     one_network: bool,
+}
+
+/// A checkpoint interval; `None` for `0`.
+#[derive(Clone, Copy, Debug)]
+pub struct Interval(Option<Duration>);
+
+/// `0`, or a duration as `--time-budget` takes it.
+pub fn parse_interval(text: &str) -> Result<Interval, String> {
+    if text.trim() == "0" {
+        return Ok(Interval(None));
+    }
+    parse_duration(text).map(|d| Interval((!d.is_zero()).then_some(d)))
 }
 
 /// A decay of the weight average: in [0, 1), 0 meaning no average.
@@ -247,6 +265,7 @@ pub fn train_command(cli: &Cli, args: &TrainArgs) -> anyhow::Result<ExitCode> {
         init_from: args.init_from.clone(),
         learning_rate: args.learning_rate,
         ema_decay: args.ema_decay,
+        checkpoint_every: args.checkpoint_every.0,
         known: if args.relearn_all {
             Known::Relearned
         } else if args.one_network {

@@ -589,6 +589,77 @@ fn train_generate_and_eval_kinematic_with_a_tiny_model() {
 }
 
 #[test]
+fn a_training_killed_mid_run_resumes_from_its_last_checkpoint() {
+    use std::io::BufRead;
+    let home = tempfile::tempdir().unwrap();
+    let skills = two_skills(home.path());
+    let config = root().join("tests/data/diffusion_tiny.yaml");
+    let mut child = command(home.path(), &skills)
+        .args([
+            "train",
+            "--config",
+            config.to_str().unwrap(),
+            "--epochs",
+            "1000",
+            "--checkpoint-every",
+            "1s",
+            "--no-replay",
+        ])
+        .stderr(std::process::Stdio::piped())
+        .stdout(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut saved = 0;
+    for line in stderr.lines() {
+        if line.unwrap().contains("checkpoint saved") {
+            saved += 1;
+            if saved == 2 {
+                break;
+            }
+        }
+    }
+    assert_eq!(saved, 2, "the run ended before two checkpoints");
+    // SIGKILL: nothing of the run's own shutdown happens.
+    child.kill().unwrap();
+    child.wait().unwrap();
+
+    let model = home.path().join("models/diffusion/default");
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(model.join("manifest.json")).unwrap())
+            .unwrap();
+    assert_eq!(manifest["stop"], "checkpoint");
+    let epochs = manifest["epochs"].as_u64().unwrap();
+    assert!(epochs >= 2, "{manifest}");
+    // The last complete checkpoint continues where it stopped.
+    let more = (epochs + 1).to_string();
+    let resumed = drom(
+        home.path(),
+        &skills,
+        &[
+            "train",
+            "--resume",
+            "--epochs",
+            &more,
+            "--checkpoint-every",
+            "0",
+            "--no-replay",
+            "--json",
+        ],
+    );
+    assert!(resumed.status.success(), "{}", text(&resumed.stderr));
+    let report: serde_json::Value = serde_json::from_slice(&resumed.stdout).unwrap();
+    assert_eq!(report["epochs"].as_u64(), Some(epochs + 1));
+    assert_eq!(report["stop"], "epochs");
+    // The checkpoint it replaced stays beside it.
+    assert!(
+        home.path()
+            .join("models/diffusion/default.previous/manifest.json")
+            .is_file()
+    );
+}
+
+#[test]
 fn bad_diffusion_arguments_are_named() {
     let home = tempfile::tempdir().unwrap();
     let skills = root().join("skills");

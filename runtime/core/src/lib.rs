@@ -30,6 +30,7 @@
 
 mod error;
 pub mod fs;
+pub mod generations;
 pub mod hash;
 pub mod parallel;
 pub mod plan;

@@ -1,13 +1,16 @@
 //! Checkpoints: `model.safetensors` (the weights sampled), `optimizer.bin` (Adam state, for
 //! `--resume`), `training.safetensors` (the raw weights `--resume` continues from, where
 //! the sampled ones are their moving average), `loss.csv`, and `manifest.json` written
-//! last, so a directory with a manifest is always a complete checkpoint. Every file is
-//! written atomically.
+//! last, so a directory with a manifest is always a complete checkpoint. A checkpoint is
+//! saved as a new generation of its directory and switched in by one rename
+//! ([`drom_core::generations`]).
 
 use std::path::{Path, PathBuf};
 
 use burn::prelude::*;
 use burn::store::{ModuleSnapshot, SafetensorsStore};
+
+use drom_core::generations::{Generations, KEPT_GENERATIONS};
 
 use crate::DiffusionError;
 use crate::model::TemporalUnet;
@@ -40,7 +43,12 @@ fn checkpoint_error(path: &Path, reason: impl Into<String>) -> DiffusionError {
 }
 
 /// Writes a checkpoint: `model` is sampled, `training` (when training kept a moving
-/// average apart from its raw weights) is what `--resume` continues from.
+/// average apart from its raw weights) is what `--resume` continues from. The networks
+/// `manifest.served_by` lists are carried over from the checkpoint now in `dir`.
+///
+/// Every save is a new generation of `dir` ([`Generations`]): its files are written into
+/// a staging folder and switched in by one rename, so a kill at any point leaves the
+/// last complete checkpoint, and the [`KEPT_GENERATIONS`] newest stay on disk.
 pub fn save(
     dir: &Path,
     model: &TemporalUnet,
@@ -49,35 +57,99 @@ pub fn save(
     history: &[EpochRecord],
     manifest: &CheckpointManifest,
 ) -> Result<(), DiffusionError> {
-    std::fs::create_dir_all(dir).map_err(|e| DiffusionError::io(dir, e))?;
-    // One writer of a checkpoint's files at a time.
-    let _writer = drom_core::fs::FolderLock::acquire(dir, "saving a checkpoint", |holder| {
-        eprintln!(
-            "waiting for {holder} to finish saving into {}",
-            dir.display()
-        );
-    })
-    .map_err(|e| checkpoint_error(dir, e.to_string()))?;
+    save_generation(dir, model, training, optimizer, history, manifest, None)
+}
+
+/// [`save`], with the networks that serve some skills (from [`networks_serving`]) written
+/// into the new checkpoint and listed in its manifest.
+pub fn save_serving(
+    dir: &Path,
+    model: &TemporalUnet,
+    training: Option<&TemporalUnet>,
+    optimizer: &[u8],
+    history: &[EpochRecord],
+    manifest: &CheckpointManifest,
+    served: &ServedNetworks,
+) -> Result<(), DiffusionError> {
+    save_generation(
+        dir,
+        model,
+        training,
+        optimizer,
+        history,
+        manifest,
+        Some(served),
+    )
+}
+
+fn save_generation(
+    dir: &Path,
+    model: &TemporalUnet,
+    training: Option<&TemporalUnet>,
+    optimizer: &[u8],
+    history: &[EpochRecord],
+    manifest: &CheckpointManifest,
+    served: Option<&ServedNetworks>,
+) -> Result<(), DiffusionError> {
+    let generations = Generations::of(dir);
+    // One writer of a checkpoint at a time.
+    let staging = generations
+        .begin("saving a checkpoint", |holder| {
+            eprintln!(
+                "waiting for {holder} to finish saving into {}",
+                dir.display()
+            );
+        })
+        .map_err(|e| checkpoint_error(dir, e.to_string()))?;
+    let new = staging.path.clone();
+    let served_by = match served {
+        Some(networks) => write_served(&new, networks)?,
+        None => {
+            for by in &manifest.served_by {
+                link_tree(&dir.join(&by.dir), &new.join(&by.dir))?;
+            }
+            manifest.served_by.clone()
+        }
+    };
     let weights = weights_bytes(dir, model)?;
     let manifest = &CheckpointManifest {
         weights_sha256: Some(drom_core::hash::hash_bytes(&weights)),
+        served_by,
         ..manifest.clone()
     };
-    write(dir.join(WEIGHTS), &weights)?;
-    let training_path = dir.join(TRAINING_WEIGHTS);
-    match training {
-        Some(raw) => write(training_path, &weights_bytes(dir, raw)?)?,
-        // An earlier run's raw weights must not outlive it.
-        None if training_path.exists() => std::fs::remove_file(&training_path)
-            .map_err(|e| DiffusionError::io(&training_path, e))?,
-        None => {}
+    write(new.join(WEIGHTS), &weights)?;
+    if let Some(raw) = training {
+        write(new.join(TRAINING_WEIGHTS), &weights_bytes(dir, raw)?)?;
     }
-    write(dir.join(OPTIMIZER), optimizer)?;
-    write(dir.join(LOSSES), loss_csv(history).as_bytes())?;
+    write(new.join(OPTIMIZER), optimizer)?;
+    write(new.join(LOSSES), loss_csv(history).as_bytes())?;
     let json =
         serde_json::to_vec_pretty(manifest).map_err(|e| checkpoint_error(dir, e.to_string()))?;
-    write(dir.join(MANIFEST), &json)?;
-    prune_served(dir, manifest)
+    write(new.join(MANIFEST), &json)?;
+    generations
+        .publish(staging, KEPT_GENERATIONS)
+        .map_err(|e| checkpoint_error(dir, e.to_string()))?;
+    Ok(())
+}
+
+/// Puts the files under `from` at `to`, hard-linked where the file system allows (a
+/// served network is the same bytes in every generation), else copied.
+fn link_tree(from: &Path, to: &Path) -> Result<(), DiffusionError> {
+    std::fs::create_dir_all(to).map_err(|e| DiffusionError::io(to, e))?;
+    let entries = std::fs::read_dir(from).map_err(|e| DiffusionError::io(from, e))?;
+    for entry in entries {
+        let entry = entry.map_err(|e| DiffusionError::io(from, e))?;
+        let (source, target) = (entry.path(), to.join(entry.file_name()));
+        let kind = entry
+            .file_type()
+            .map_err(|e| DiffusionError::io(&source, e))?;
+        if kind.is_dir() {
+            link_tree(&source, &target)?;
+        } else if std::fs::hard_link(&source, &target).is_err() {
+            std::fs::copy(&source, &target).map_err(|e| DiffusionError::io(&source, e))?;
+        }
+    }
+    Ok(())
 }
 
 fn weights_bytes(dir: &Path, model: &TemporalUnet) -> Result<Vec<u8>, DiffusionError> {
@@ -335,8 +407,7 @@ pub fn networks_serving(from: &Path, skills: &[String]) -> Result<ServedNetworks
 
 /// Stores `networks` under the checkpoint directory `dir` and returns what its manifest
 /// lists. Each network's directory is named by its weights' hash, so what the manifest
-/// in place still lists is never overwritten; [`save`] removes the others once the new
-/// manifest is written.
+/// in place still lists is never overwritten.
 pub fn write_served(
     dir: &Path,
     networks: &ServedNetworks,
@@ -359,22 +430,6 @@ pub fn write_served(
         });
     }
     Ok(listed)
-}
-
-/// Removes the networks under `dir` that `manifest` no longer lists.
-fn prune_served(dir: &Path, manifest: &CheckpointManifest) -> Result<(), DiffusionError> {
-    let root = dir.join(SERVED);
-    let Ok(entries) = std::fs::read_dir(&root) else {
-        return Ok(());
-    };
-    for entry in entries.flatten() {
-        let relative = format!("{SERVED}/{}", entry.file_name().to_string_lossy());
-        if !manifest.served_by.iter().any(|by| by.dir == relative) {
-            let path = entry.path();
-            std::fs::remove_dir_all(&path).map_err(|e| DiffusionError::io(&path, e))?;
-        }
-    }
-    Ok(())
 }
 
 /// Everything `--resume` needs, on `device`.

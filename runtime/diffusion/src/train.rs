@@ -43,6 +43,16 @@ pub trait TrainObserver {
     fn should_stop(&self) -> bool {
         false
     }
+    /// How often the run's state is saved while it trains (durable training); `None`:
+    /// only at the end.
+    fn checkpoint_every(&self) -> Option<Duration> {
+        None
+    }
+    /// Saves the run's state so far: called after the first epoch that ends once
+    /// [`TrainObserver::checkpoint_every`] has passed since the last; an error ends the run.
+    fn on_checkpoint(&mut self, _state: &TrainOutcome) -> Result<(), DiffusionError> {
+        Ok(())
+    }
 }
 
 /// Observes nothing.
@@ -111,6 +121,9 @@ pub enum StopReason {
     EarlyStopping,
     /// [`TrainObserver::should_stop`] said so.
     Interrupted,
+    /// A checkpoint saved while the run went on (the run was killed after it, if this is
+    /// the last one).
+    Checkpoint,
 }
 
 pub struct TrainOutcome {
@@ -357,6 +370,7 @@ pub fn train(
     let mut best: Option<(f64, TemporalUnet)> = None;
     let mut since_best = 0usize;
     let mut stop = StopReason::Epochs;
+    let mut last_checkpoint = Instant::now();
     for epoch in first_epoch..train_cfg.epochs {
         let mut rng =
             ChaCha8Rng::seed_from_u64(train_cfg.seed.wrapping_add(epoch as u64 * 0x9e37_79b9));
@@ -417,6 +431,29 @@ pub fn train(
         if matches!(stop, StopReason::TimeBudget | StopReason::Interrupted) {
             break;
         }
+        if observer
+            .checkpoint_every()
+            .is_some_and(|every| last_checkpoint.elapsed() >= every)
+        {
+            let mut records = history.clone();
+            for record in &mut records[resumed_records..] {
+                record.elapsed_s += earlier_s;
+            }
+            let state = TrainOutcome {
+                model: match (&best, &average) {
+                    (Some((_, model)), _) => model.clone(),
+                    (None, Some(average)) => average.model().clone(),
+                    (None, None) => model.valid(),
+                },
+                training: average.is_some().then(|| model.valid()),
+                optimizer: optimizer_bytes(&optimizer)?,
+                history: records,
+                stop: StopReason::Checkpoint,
+                parameters,
+            };
+            observer.on_checkpoint(&state)?;
+            last_checkpoint = Instant::now();
+        }
         if improved {
             since_best = 0;
         } else {
@@ -431,13 +468,7 @@ pub fn train(
     for record in &mut history[resumed_records..] {
         record.elapsed_s += earlier_s;
     }
-    let optimizer = optimizer
-        .into_bytes()
-        .map_err(|e| DiffusionError::Checkpoint {
-            path: "optimizer.bin".into(),
-            reason: format!("cannot serialise the optimiser state: {e:?}"),
-        })?
-        .to_vec();
+    let optimizer = optimizer_bytes(&optimizer)?;
     let training = average.is_some().then(|| model.valid());
     let model = match (best, average) {
         (Some((_, model)), _) => model,
@@ -514,6 +545,16 @@ fn language_centroid(cond: &crate::data::SkillConditioning) -> Vec<f32> {
 
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+fn optimizer_bytes(optimizer: &ModuleOptimizer) -> Result<Vec<u8>, DiffusionError> {
+    Ok(optimizer
+        .into_bytes()
+        .map_err(|e| DiffusionError::Checkpoint {
+            path: "optimizer.bin".into(),
+            reason: format!("cannot serialise the optimiser state: {e:?}"),
+        })?
+        .to_vec())
 }
 
 fn adam(cfg: &crate::config::TrainConfig) -> ModuleOptimizer {

@@ -1245,7 +1245,8 @@ fn served_skills_sample_exactly_as_the_network_that_knew_them() {
             reach_and_hover(&tuned_model).1
         )
     );
-    let served = |dir: &std::path::Path| std::fs::read_dir(dir.join("served")).unwrap().count();
+    let served =
+        |dir: &std::path::Path| std::fs::read_dir(dir.join("served")).map_or(0, |d| d.count());
     assert_eq!(served(tuned_dir.path()), 2);
     // A run that serves every skill itself leaves no network behind.
     checkpoint::save(tuned_dir.path(), &retuned, None, &[], &[], &manifest).unwrap();

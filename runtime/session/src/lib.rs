@@ -60,8 +60,7 @@ pub use error::{SessionError, guarded};
 pub use home::{DATA_SEED, DEFAULT_MODEL, Home, RELEASE_MODEL};
 pub use language::{DEFAULT_OBJECTS, Language, SCOPE_ALPHA, named_cubes};
 pub use live::{
-    FineTune, FineTuneReport, Generation, Progress, Rebuilt, rebuild, sibling, swap_in,
-    untrained_skills,
+    FineTune, FineTuneReport, Generation, Progress, Rebuilt, rebuild, untrained_skills,
 };
 pub use registry::Registry;
 pub use request::{

@@ -337,45 +337,6 @@ pub fn untrained_skills(registry: &Registry, model: &Path) -> Option<Vec<String>
     )
 }
 
-/// Puts the checkpoint in `staging` where `model` is; the one it replaces stays beside
-/// it as `<name>.previous`, for comparing before and after.
-pub fn swap_in(staging: &Path, model: &Path) -> Result<(), SessionError> {
-    let failed = |what: String| move |e: std::io::Error| SessionError::Io(format!("{what}: {e}"));
-    // The two renames under the models folder's lock: no other writer between them.
-    let parent = model.parent().unwrap_or(Path::new("."));
-    let _writer =
-        drom_core::fs::FolderLock::acquire(parent, "swapping a checkpoint in", |holder| {
-            tracing::warn!("waiting for {holder} to finish in {}", parent.display());
-        })
-        .map_err(|e| SessionError::Io(e.to_string()))?;
-    if !model.exists() {
-        return std::fs::rename(staging, model).map_err(failed(format!(
-            "cannot move {} into place",
-            staging.display()
-        )));
-    }
-    let previous = sibling(model, "previous");
-    if previous.exists() {
-        std::fs::remove_dir_all(&previous)
-            .map_err(failed(format!("cannot remove {}", previous.display())))?;
-    }
-    std::fs::rename(model, &previous)
-        .map_err(failed(format!("cannot move {} aside", model.display())))?;
-    std::fs::rename(staging, model).map_err(failed(format!(
-        "cannot move {} into place",
-        staging.display()
-    )))
-}
-
-/// `dir` with `.suffix` after its name (`default.next`).
-pub fn sibling(dir: &Path, suffix: &str) -> PathBuf {
-    let name = dir
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
-    dir.with_file_name(format!("{name}.{suffix}"))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -22,7 +22,7 @@ use serde::Serialize;
 use crate::{
     CallRecord, DATA_SEED, FineTune, FineTuneReport, Generation, Home, Known, LazyPlanner,
     Pipeline, PlannerOptions, Progress, RobotRunOptions, Scripted, SessionError, TrainEvents,
-    TrainJob, Trained, rebuild, sibling, swap_in, untrained_skills,
+    TrainJob, Trained, rebuild, untrained_skills,
 };
 
 /// Where a session's files are, and how it fine-tunes.
@@ -981,10 +981,10 @@ impl Session {
         std::thread::Builder::new()
             .name("drom-dev-train".into())
             .spawn(move || {
-                let staging = sibling(&model, "next");
-                let _ = std::fs::remove_dir_all(&staging);
+                // The fine-tune is published into `model` as a new generation, in one
+                // switch; the checkpoint it replaces stays as `<model>.previous`.
                 let job = TrainJob {
-                    dir: staging.clone(),
+                    dir: model.clone(),
                     device: burn::prelude::Device::flex(),
                     config: None,
                     epochs: None,
@@ -997,6 +997,8 @@ impl Session {
                     learning_rate: fine_tune.learning_rate,
                     ema_decay: None,
                     known: Known::Served,
+                    // Minutes at most: the session saves the fine-tune once, at its end.
+                    checkpoint_every: None,
                 };
                 let note = |text: &str| sink.note(text);
                 let events = TrainEvents {
@@ -1011,9 +1013,8 @@ impl Session {
                     &events,
                 )
                 .and_then(|trained: Trained| {
-                    sink.loss_curve(&staging, &trained.history)
+                    sink.loss_curve(&model, &trained.history)
                         .map_err(SessionError::Io)?;
-                    swap_in(&staging, &model)?;
                     Ok(trained)
                 });
                 if let Some(training) = lock(&state).as_mut() {

@@ -13,7 +13,7 @@ use drom_diffusion::checkpoint::{self, CHECKPOINT_FORMAT, CheckpointManifest, Se
 use drom_diffusion::normalize::Normalizer;
 use drom_diffusion::{
     Config, EpochRecord, Keep, SkillConditioning, SkillMeta, TrainObserver, TrainOptions,
-    TrainingSet, train,
+    TrainOutcome, TrainingSet, train,
 };
 use drom_language::{Encoder, embed_utterances};
 
@@ -181,12 +181,65 @@ pub struct TrainJob {
     pub ema_decay: Option<f64>,
     /// With `init_from`: what becomes of the skills unchanged since that checkpoint.
     pub known: Known,
+    /// Save the run's state this often while it trains (each save a new generation of
+    /// `dir`, so `--resume` after a kill loses at most this long); `None`: at the end only.
+    pub checkpoint_every: Option<Duration>,
 }
 
 /// The least share of a fine-tune's items drawn from the skills it teaches (and their
 /// nearest kept skills) while it keeps the others: one new skill is about 6% of eighteen
 /// skills' data, too little to learn in a ten-minute budget.
 const FRESH_SHARE: f64 = 0.4;
+
+/// The lowest loss of any epoch (validation where there is one).
+fn best_loss_of(history: &[EpochRecord]) -> f64 {
+    history
+        .iter()
+        .map(|r| r.val_loss.unwrap_or(r.train_loss))
+        .fold(f64::INFINITY, f64::min)
+}
+
+/// An observer that also saves the run every [`TrainJob::checkpoint_every`].
+struct Durable<'a> {
+    inner: &'a mut dyn TrainObserver,
+    every: Option<Duration>,
+    save: &'a dyn Fn(&TrainOutcome) -> Result<(), SessionError>,
+    note: &'a (dyn Fn(&str) + Sync),
+}
+
+impl TrainObserver for Durable<'_> {
+    fn on_start(&mut self, planned_steps: usize, parameters: usize) {
+        self.inner.on_start(planned_steps, parameters);
+    }
+    fn on_step(&mut self, step: usize, loss: f32, learning_rate: f64) {
+        self.inner.on_step(step, loss, learning_rate);
+    }
+    fn on_epoch(&mut self, record: &EpochRecord) {
+        self.inner.on_epoch(record);
+    }
+    fn should_stop(&self) -> bool {
+        self.inner.should_stop()
+    }
+    fn checkpoint_every(&self) -> Option<Duration> {
+        self.every
+    }
+    fn on_checkpoint(
+        &mut self,
+        state: &TrainOutcome,
+    ) -> Result<(), drom_diffusion::DiffusionError> {
+        (self.save)(state).map_err(|e| drom_diffusion::DiffusionError::Checkpoint {
+            path: "checkpoint".into(),
+            reason: e.to_string(),
+        })?;
+        if let Some(last) = state.history.last() {
+            (self.note)(&format!(
+                "checkpoint saved at step {} (epoch {}); `--resume` continues from here",
+                last.step, last.epoch
+            ));
+        }
+        Ok(())
+    }
+}
 
 /// A finished run's checkpoint manifest and its best loss.
 pub struct Trained {
@@ -381,41 +434,51 @@ pub fn run_training(
         keep,
         learn_only,
     };
-    let outcome = train(&set, &config, options, observer)?;
-    let last = outcome
-        .history
-        .last()
-        .ok_or_else(|| SessionError::Training("training ran no epoch".to_string()))?;
-    let best_loss = outcome
-        .history
-        .iter()
-        .map(|r| r.val_loss.unwrap_or(r.train_loss))
-        .fold(f64::INFINITY, f64::min);
-    let ckpt = CheckpointManifest {
-        format: CHECKPOINT_FORMAT,
-        config: config.clone(),
-        normalizer: set.normalizer.clone(),
-        skills: set.skills.clone(),
-        skill_set_hash: set.skill_set_hash.clone(),
-        parameters: outcome.parameters,
-        epochs: last.epoch + 1,
-        steps: last.step,
-        stop: outcome.stop,
-        final_train_loss: last.train_loss,
-        final_val_loss: last.val_loss,
-        best_loss,
-        elapsed_s: last.elapsed_s,
-        served_by: checkpoint::write_served(&dir, &served)?,
-        weights_sha256: None,
+    let manifest_of = |outcome: &TrainOutcome| -> Result<CheckpointManifest, SessionError> {
+        let last = outcome
+            .history
+            .last()
+            .ok_or_else(|| SessionError::Training("training ran no epoch".to_string()))?;
+        Ok(CheckpointManifest {
+            format: CHECKPOINT_FORMAT,
+            config: config.clone(),
+            normalizer: set.normalizer.clone(),
+            skills: set.skills.clone(),
+            skill_set_hash: set.skill_set_hash.clone(),
+            parameters: outcome.parameters,
+            epochs: last.epoch + 1,
+            steps: last.step,
+            stop: outcome.stop,
+            final_train_loss: last.train_loss,
+            final_val_loss: last.val_loss,
+            best_loss: best_loss_of(&outcome.history),
+            elapsed_s: last.elapsed_s,
+            served_by: Vec::new(),
+            weights_sha256: None,
+        })
     };
-    checkpoint::save(
-        &dir,
-        &outcome.model,
-        outcome.training.as_ref(),
-        &outcome.optimizer,
-        &outcome.history,
-        &ckpt,
-    )?;
+    let save = |outcome: &TrainOutcome| -> Result<(), SessionError> {
+        checkpoint::save_serving(
+            &dir,
+            &outcome.model,
+            outcome.training.as_ref(),
+            &outcome.optimizer,
+            &outcome.history,
+            &manifest_of(outcome)?,
+            &served,
+        )?;
+        Ok(())
+    };
+    let mut durable = Durable {
+        inner: observer,
+        every: job.checkpoint_every,
+        save: &save,
+        note,
+    };
+    let outcome = train(&set, &config, options, &mut durable)?;
+    save(&outcome)?;
+    let ckpt = checkpoint::read_manifest(&dir)?;
+    let best_loss = ckpt.best_loss;
     Ok(Trained {
         manifest: ckpt,
         best_loss,
