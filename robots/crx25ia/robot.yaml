@@ -22,3 +22,8 @@ limits:
   max_tcp_speed_m_s: 0.5
   max_tcp_angular_speed_deg_s: 90
   joint_speed_fraction: 0.8
+  # A trajectory must start where the arm is measured to be: within these of the TCP
+  # and, after IK, of every joint (the defaults).
+  start_tolerance_mm: 5
+  start_tolerance_deg: 3
+  start_joint_tolerance_deg: 5

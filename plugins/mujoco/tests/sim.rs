@@ -22,11 +22,15 @@ fn down(yaw_deg: f64) -> UnitQuaternion<f64> {
         * UnitQuaternion::from_euler_angles(std::f64::consts::PI, 0.0, 0.0)
 }
 
-/// Straight segments between key poses, each `(position, yaw, gripper, seconds)`,
-/// sampled at 50 Hz.
-fn path(start: [f64; 3], keys: &[([f64; 3], f64, f64, f64)]) -> Vec<[f64; 9]> {
+/// Straight segments from the measured TCP `start` (`[x, y, z, qx, qy, qz, qw]`) between
+/// key poses, each `(position, yaw, gripper, seconds)`, sampled at 50 Hz.
+fn path(start: [f64; 7], keys: &[([f64; 3], f64, f64, f64)]) -> Vec<[f64; 9]> {
     let mut samples = Vec::new();
-    let (mut from, mut from_q, mut t0) = (Vector3::from(start), down(keys[0].1), 0.0);
+    let measured = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+        start[6], start[3], start[4], start[5],
+    ));
+    let (mut from, mut from_q, mut t0) =
+        (Vector3::new(start[0], start[1], start[2]), measured, 0.0);
     samples.push(sample(0.0, &from, &from_q, -1.0));
     for &(to, yaw, gripper, seconds) in keys {
         let (to, to_q) = (Vector3::from(to), down(yaw));
@@ -65,7 +69,7 @@ fn reset(robot: &mut Robot, objects: Vec<ObjectState>) {
 fn pick(robot: &mut Robot, x: f64, y: f64, yaw: f64, grip: f64) -> serde_json::Value {
     let start = robot.driver.state().unwrap().tcp;
     let samples = path(
-        [start[0], start[1], start[2]],
+        start,
         &[
             ([x, y, 0.15], yaw, -1.0, 2.0),
             ([x, y, 0.025], yaw, -1.0, 1.5),
@@ -177,10 +181,7 @@ fn reset_refuses_objects_the_scene_lacks_and_keeps_the_world() {
 fn the_envelope_refuses_a_trajectory_below_the_table() {
     let mut robot = panda("the_envelope_refuses_a_trajectory_below_the_table");
     let start = robot.driver.state().unwrap().tcp;
-    let samples = path(
-        [start[0], start[1], start[2]],
-        &[([0.4, 0.0, -0.05], 0.0, -1.0, 3.0)],
-    );
+    let samples = path(start, &[([0.4, 0.0, -0.05], 0.0, -1.0, 3.0)]);
     let error = robot.driver.envelope().admit(samples).unwrap_err();
     assert!(
         error.to_string().contains("outside the workspace"),
@@ -260,8 +261,9 @@ fn after_a_pick_the_next_call_starts_with_the_gripper_closed() {
             });
             return Ok(vec![rise.collect()]);
         }
+        let q = start.pose().orientation;
         let samples = path(
-            [p.x, p.y, p.z],
+            [p.x, p.y, p.z, q.i, q.j, q.k, q.w],
             &[
                 ([0.42, 0.0, 0.15], 0.0, -1.0, 2.0),
                 ([0.42, 0.0, 0.025], 0.0, -1.0, 1.5),

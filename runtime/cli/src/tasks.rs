@@ -77,6 +77,10 @@ pub struct RunArgs {
     /// Run again every time the script is saved, until interrupted.
     #[arg(long)]
     watch: bool,
+    /// With `--watch` and `--robot`: move the robot on every save without asking
+    /// (otherwise refused: an edit should not move an arm unasked).
+    #[arg(long)]
+    yes: bool,
     #[command(flatten)]
     model: ModelArgs,
 }
@@ -441,6 +445,16 @@ fn render_run(ran: &Ran) -> ExitCode {
 pub fn run(cli: &Cli, args: &RunArgs) -> anyhow::Result<ExitCode> {
     if !args.watch {
         return run_once(cli, args);
+    }
+    if let Some(robot) = args.scene.robot.as_deref()
+        && !args.dry_run
+        && !args.check
+        && !args.yes
+    {
+        anyhow::bail!(
+            "`--watch --robot {robot}` would move the robot every time the script is saved; \
+             add `--yes` to allow it, or `--dry-run` to rerun without moving"
+        );
     }
     let (tx, rx) = std::sync::mpsc::channel();
     let mut watcher = notify::recommended_watcher(tx).context("cannot start watching files")?;

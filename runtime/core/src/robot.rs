@@ -73,6 +73,14 @@ pub struct MotionLimits {
     pub max_tcp_angular_speed_rad_s: f64,
     /// Fraction of each joint's URDF speed limit a trajectory may use, (0, 1].
     pub joint_speed_fraction: f64,
+    /// How far a trajectory's first waypoint may be from the measured TCP: metres and
+    /// radians. A trajectory that starts elsewhere would jump the arm there.
+    pub start_tolerance_m: f64,
+    /// See [`MotionLimits::start_tolerance_m`].
+    pub start_tolerance_rad: f64,
+    /// How far the first waypoint's joints (by IK from the measured ones) may be from the
+    /// measured joints, radians, per joint.
+    pub start_joint_tolerance_rad: f64,
 }
 
 impl Default for MotionLimits {
@@ -82,6 +90,9 @@ impl Default for MotionLimits {
             max_tcp_speed_m_s: 0.5,
             max_tcp_angular_speed_rad_s: 1.5,
             joint_speed_fraction: 0.8,
+            start_tolerance_m: 0.005,
+            start_tolerance_rad: 3f64.to_radians(),
+            start_joint_tolerance_rad: 5f64.to_radians(),
         }
     }
 }
@@ -144,6 +155,12 @@ struct LimitsFile {
     max_tcp_speed_m_s: f64,
     max_tcp_angular_speed_deg_s: f64,
     joint_speed_fraction: f64,
+    #[serde(default)]
+    start_tolerance_mm: Option<f64>,
+    #[serde(default)]
+    start_tolerance_deg: Option<f64>,
+    #[serde(default)]
+    start_joint_tolerance_deg: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -231,10 +248,34 @@ pub fn load_robot(path: &Path) -> Result<RobotSpec, Error> {
                 720.0,
             )?;
             positive("joint_speed_fraction", limits.joint_speed_fraction, 1.0)?;
+            let defaults = MotionLimits::default();
+            let optional = |name: &str, value: Option<f64>, max: f64, default: f64| {
+                value.map_or(Ok(default), |v| positive(name, v, max).map(|()| v))
+            };
             MotionLimits {
                 max_tcp_speed_m_s: limits.max_tcp_speed_m_s,
                 max_tcp_angular_speed_rad_s: limits.max_tcp_angular_speed_deg_s.to_radians(),
                 joint_speed_fraction: limits.joint_speed_fraction,
+                start_tolerance_m: optional(
+                    "start_tolerance_mm",
+                    limits.start_tolerance_mm,
+                    50.0,
+                    defaults.start_tolerance_m * 1e3,
+                )? * 1e-3,
+                start_tolerance_rad: optional(
+                    "start_tolerance_deg",
+                    limits.start_tolerance_deg,
+                    30.0,
+                    defaults.start_tolerance_rad.to_degrees(),
+                )?
+                .to_radians(),
+                start_joint_tolerance_rad: optional(
+                    "start_joint_tolerance_deg",
+                    limits.start_joint_tolerance_deg,
+                    30.0,
+                    defaults.start_joint_tolerance_rad.to_degrees(),
+                )?
+                .to_radians(),
             }
         }
     };
@@ -303,6 +344,31 @@ driver:
         assert_eq!(robot.driver.unwrap().plugin, "example");
         assert_eq!(robot.perception, None);
         assert_eq!(robot.kinematics, None);
+    }
+
+    #[test]
+    fn start_tolerances_default_and_are_bounded() {
+        let robot = load(ROBOT_YAML).unwrap();
+        assert!((robot.limits.start_tolerance_m - 0.005).abs() < 1e-12);
+        assert!((robot.limits.start_joint_tolerance_rad - 5f64.to_radians()).abs() < 1e-12);
+        let tight = ROBOT_YAML.replace(
+            "joint_speed_fraction: 0.8\n",
+            "joint_speed_fraction: 0.8\n  start_tolerance_mm: 2\n  start_joint_tolerance_deg: 1\n",
+        );
+        let robot = load(&tight).unwrap();
+        assert!((robot.limits.start_tolerance_m - 0.002).abs() < 1e-12);
+        assert!((robot.limits.start_joint_tolerance_rad - 1f64.to_radians()).abs() < 1e-12);
+        let loose = ROBOT_YAML.replace(
+            "joint_speed_fraction: 0.8\n",
+            "joint_speed_fraction: 0.8\n  start_tolerance_mm: 200\n",
+        );
+        let error = load(&loose).unwrap_err();
+        assert_eq!(
+            error.location().field.as_deref(),
+            Some("limits.start_tolerance_mm"),
+            "{error}"
+        );
+        assert!(error.to_string().contains("(0, 50]"), "{error}");
     }
 
     #[test]

@@ -60,6 +60,20 @@ pub enum Violation {
         /// The command.
         value: f64,
     },
+    /// The first sample is not where the arm is: the arm would jump there.
+    #[error(
+        "the trajectory starts {distance_mm:.1} mm and {angle_deg:.1}° from the measured TCP (tolerance {tolerance_mm:.1} mm, {tolerance_deg:.1}°)"
+    )]
+    AwayFromStart {
+        /// Distance of the first sample from the measured TCP, mm.
+        distance_mm: f64,
+        /// Its angle from the measured orientation, degrees.
+        angle_deg: f64,
+        /// The robot's tolerance, mm.
+        tolerance_mm: f64,
+        /// The robot's tolerance, degrees.
+        tolerance_deg: f64,
+    },
     /// Too fast between two samples.
     #[error("samples {sample}..{}: TCP {what} {value:.3} exceeds the limit {limit:.3}", .sample + 1)]
     TooFast {
@@ -159,10 +173,41 @@ impl SafetyEnvelope {
         }
         Ok(())
     }
+
+    /// Checks that `samples` start where the arm is: the first sample within the
+    /// robot's start tolerance of the measured TCP `[x, y, z, qx, qy, qz, qw]`.
+    pub fn check_start(
+        &self,
+        samples: &[[f64; SAMPLE_WIDTH]],
+        tcp: &[f64; 7],
+    ) -> Result<(), Violation> {
+        let first = samples.first().ok_or(Violation::Empty)?;
+        let distance = (0..3)
+            .map(|i| (first[1 + i] - tcp[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let norms = (0..4).map(|i| first[4 + i].powi(2)).sum::<f64>().sqrt()
+            * (0..4).map(|i| tcp[3 + i].powi(2)).sum::<f64>().sqrt();
+        let dot = ((0..4).map(|i| first[4 + i] * tcp[3 + i]).sum::<f64>() / norms.max(1e-12))
+            .abs()
+            .min(1.0);
+        let angle = 2.0 * dot.acos();
+        let limits = &self.limits;
+        if distance > limits.start_tolerance_m || angle > limits.start_tolerance_rad {
+            return Err(Violation::AwayFromStart {
+                distance_mm: distance * 1e3,
+                angle_deg: angle.to_degrees(),
+                tolerance_mm: limits.start_tolerance_m * 1e3,
+                tolerance_deg: limits.start_tolerance_rad.to_degrees(),
+            });
+        }
+        Ok(())
+    }
 }
 
-/// Wraps any driver: refuses every trajectory outside the envelope before the driver is
-/// called, forwards everything else unchanged.
+/// Wraps any driver: refuses every trajectory outside the envelope, or one that does not
+/// start where the arm is (its state read just before), before the driver is called;
+/// forwards everything else unchanged.
 pub struct Guarded<D> {
     inner: D,
     envelope: SafetyEnvelope,
@@ -199,11 +244,14 @@ impl<D: Driver> Driver for Guarded<D> {
         trajectory: &TimedTrajectory,
         progress: &mut dyn FnMut(f64) -> Flow,
     ) -> Result<ExecutionReport, PluginError> {
+        let refused = |violation: Violation| {
+            PluginError::invalid(format!("refused by the safety envelope: {violation}"))
+        };
+        self.envelope.check(trajectory.samples()).map_err(refused)?;
+        let measured = self.inner.state()?;
         self.envelope
-            .check(trajectory.samples())
-            .map_err(|violation| {
-                PluginError::invalid(format!("refused by the safety envelope: {violation}"))
-            })?;
+            .check_start(trajectory.samples(), &measured.tcp)
+            .map_err(refused)?;
         self.inner.execute(trajectory, progress)
     }
 
@@ -235,7 +283,7 @@ mod tests {
             limits: MotionLimits {
                 max_tcp_speed_m_s: 0.5,
                 max_tcp_angular_speed_rad_s: 2.0,
-                joint_speed_fraction: 0.8,
+                ..MotionLimits::default()
             },
         }
     }
@@ -271,7 +319,9 @@ mod tests {
                 .map(|_| ())
                 .map_err(|e| e.to_string()),
         };
-        // The decorator refuses on its own too, whatever the caller checked.
+        // The decorator refuses on its own too, whatever the caller checked (from the
+        // same start: the fake moved to the trajectory's end).
+        guarded.inner_mut().state.tcp = [0.3, 0.0, 0.3, 1.0, 0.0, 0.0, 0.0];
         if let Ok(unchecked) = TimedTrajectory::new(samples) {
             let direct = guarded.execute(&unchecked, &mut |_| Flow::Continue);
             assert_eq!(direct.is_ok(), result.is_ok());
@@ -284,6 +334,27 @@ mod tests {
         let (result, executed) = check(samples(1.0));
         assert_eq!(result, Ok(()));
         assert_eq!(executed, 2);
+    }
+
+    #[test]
+    fn a_trajectory_that_starts_away_from_the_arm_is_refused_before_the_driver() {
+        let mut away = samples(1.0);
+        for sample in &mut away {
+            sample[2] += 0.02;
+        }
+        let (result, executed) = check(away);
+        let message = result.unwrap_err();
+        assert!(
+            message.contains("starts 20.0 mm and 0.0° from the measured TCP"),
+            "{message}"
+        );
+        assert_eq!(executed, 0);
+        // Within the tolerance: sent.
+        let mut near = samples(1.0);
+        for sample in &mut near {
+            sample[2] += 0.003;
+        }
+        assert_eq!(check(near), (Ok(()), 2));
     }
 
     #[test]

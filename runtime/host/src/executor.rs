@@ -320,6 +320,26 @@ impl RobotExecutor {
         (self.robot, self.source)
     }
 
+    /// Runs `trajectory` on the driver. After a failure the arm may have stopped
+    /// anywhere on it: its state is read again before the error goes up, so whatever is
+    /// planned next (a script's `catch { home() }`) starts from where the arm is.
+    fn run_on_driver(
+        &mut self,
+        trajectory: &drom_plugin_sdk::TimedTrajectory,
+    ) -> Result<drom_plugin_sdk::ExecutionReport, String> {
+        match self
+            .robot
+            .driver
+            .execute(trajectory, &mut |_| drom_plugin_sdk::Flow::Continue)
+        {
+            Ok(report) => Ok(report),
+            Err(error) => Err(match self.refresh() {
+                Ok(()) => format!("driver: {error}"),
+                Err(unread) => format!("driver: {error}; and then {unread}"),
+            }),
+        }
+    }
+
     fn refresh(&mut self) -> Result<(), String> {
         self.state = self
             .robot
@@ -410,11 +430,7 @@ impl RobotExecutor {
     fn send(&mut self, waypoints: &[Waypoint]) -> Result<drom_plugin_sdk::ExecutionReport, String> {
         let (trajectory, _) =
             first_feasible(&self.robot, [waypoints], &self.state.joints, &self.timing)?;
-        let report = self
-            .robot
-            .driver
-            .execute(&trajectory, &mut |_| drom_plugin_sdk::Flow::Continue)
-            .map_err(|e| format!("driver: {e}"))?;
+        let report = self.run_on_driver(&trajectory)?;
         self.refresh()?;
         Ok(report)
     }
@@ -466,6 +482,12 @@ impl RobotExecutor {
             .iter()
             .find(|s| s.spec.id.0 == call.skill)
             .ok_or_else(|| format!("no skill `{}`", call.skill))?;
+        if skill.spec.robot != self.robot.spec.id {
+            return Err(format!(
+                "skill `{}` is for the `{}` robot; the attached robot is `{}`: nothing moved",
+                call.skill, skill.spec.robot, self.robot.spec.id
+            ));
+        }
         let slots = slot_objects(&skill.spec, &call.args, scene)?;
         // The slots' objects by id, for the success check.
         let mut ids: BTreeMap<String, String> = skill
@@ -586,11 +608,7 @@ impl RobotExecutor {
             ids.insert("held".to_string(), held.to_string());
         }
         let start_joints = self.state.joints.clone();
-        let report = self
-            .robot
-            .driver
-            .execute(&trajectory, &mut |_| drom_plugin_sdk::Flow::Continue)
-            .map_err(|e| format!("driver: {e}"))?;
+        let report = self.run_on_driver(&trajectory)?;
         if let Some(last) = trajectory.samples().last() {
             self.gripper = if last[8] > 0.0 { 1.0 } else { -1.0 };
         }

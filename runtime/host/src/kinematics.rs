@@ -79,6 +79,19 @@ pub enum Infeasible {
         /// why it stops short.
         at_limit: Vec<String>,
     },
+    /// The first waypoint's joints are not the measured ones: the arm would jump to
+    /// another configuration.
+    #[error(
+        "waypoint 0: joint `{joint}` is {degrees:.1}° from where it is measured (tolerance {tolerance_deg:.1}°)"
+    )]
+    AwayFromStart {
+        /// Joint name.
+        joint: String,
+        /// How far, degrees.
+        degrees: f64,
+        /// The robot's tolerance, degrees.
+        tolerance_deg: f64,
+    },
     /// A joint would move faster than allowed.
     #[error("waypoints {waypoint}..{}: joint `{joint}` at {speed:.2} rad/s, limit {limit:.2} rad/s", .waypoint + 1)]
     JointTooFast {
@@ -432,6 +445,19 @@ impl Chain {
             solutions.push(q);
         }
         Ok(solutions)
+    }
+
+    /// The joint of `solution` farthest from `measured`, with its distance, radians; `None`
+    /// when the two are not of this chain's length.
+    pub fn farthest_joint(&self, solution: &[f64], measured: &[f64]) -> Option<(String, f64)> {
+        if solution.len() != self.joints.len() || measured.len() != self.joints.len() {
+            return None;
+        }
+        self.joints
+            .iter()
+            .zip(solution.iter().zip(measured))
+            .map(|(joint, (a, b))| (joint.name.clone(), (a - b).abs()))
+            .max_by(|a, b| a.1.total_cmp(&b.1))
     }
 }
 

@@ -51,6 +51,7 @@ pub fn time_waypoints(
     let Some((chain, seed)) = chain else {
         return Ok(with_pauses(waypoints, step, options.gripper_pause_s));
     };
+    check_start_joints(waypoints, limits, chain, seed)?;
     // Stretch a few times; a path still too fast after that needs a joint to jump.
     let mut stretches = 0;
     loop {
@@ -68,6 +69,44 @@ pub fn time_waypoints(
             }
             Err(other) => return Err(other),
         }
+    }
+}
+
+/// A path that starts where the arm is must start in the configuration it is in, not in
+/// another the first pose's IK finds (the other elbow of a redundant arm, joints kept
+/// inside the URDF's limits the arm is measured outside of): the arm would jump. Seeds
+/// that are not where the path starts (a fake driver's zeros, a mid-range guess) say
+/// nothing about that and are not checked.
+fn check_start_joints(
+    waypoints: &[Waypoint],
+    limits: &MotionLimits,
+    chain: &Chain,
+    seed: &[f64],
+) -> Result<(), Infeasible> {
+    let Some(first) = waypoints.first().map(Waypoint::pose) else {
+        return Ok(());
+    };
+    if chain.joints.len() != seed.len() {
+        return Ok(());
+    }
+    let here = chain.forward(seed);
+    if here.distance_m(&first) > limits.start_tolerance_m
+        || here.angle_rad(&first) > limits.start_tolerance_rad
+    {
+        return Ok(());
+    }
+    let Ok(solution) = chain.inverse(&first, seed) else {
+        return Ok(());
+    };
+    match chain.farthest_joint(&solution, seed) {
+        Some((joint, off)) if off > limits.start_joint_tolerance_rad => {
+            Err(Infeasible::AwayFromStart {
+                joint,
+                degrees: off.to_degrees(),
+                tolerance_deg: limits.start_joint_tolerance_rad.to_degrees(),
+            })
+        }
+        _ => Ok(()),
     }
 }
 

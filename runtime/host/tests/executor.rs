@@ -275,3 +275,38 @@ fn a_second_cube_for_the_drawer_is_planned_beside_the_first() {
         0.68
     );
 }
+
+#[test]
+fn a_skill_of_another_robot_is_refused_before_anything_moves() {
+    let button = skill("button");
+    let tcp = down([0.4, 0.0, 0.3]);
+    let starts = Arc::new(Mutex::new(Vec::new()));
+    let mut executor = RobotExecutor::new(
+        panda(tcp, [0.40, 0.0, 0.025, 0.0]),
+        vec![button],
+        recording_source(starts.clone()),
+    )
+    .unwrap();
+    let scene = executor.scene();
+    let call = SkillCall {
+        skill: "button".to_string(),
+        args: Vec::new(),
+        line: 1,
+        step: 1,
+    };
+    let text = match executor.execute(&call, &scene) {
+        Err(error) => error.to_string(),
+        Ok(outcome) => {
+            assert!(!outcome.success, "{}", outcome.detail);
+            outcome.detail
+        }
+    };
+    assert!(
+        text.contains("skill `button` is for the `crx25ia` robot; the attached robot is `panda`"),
+        "{text}"
+    );
+    assert!(
+        starts.lock().unwrap().is_empty(),
+        "no trajectory was asked for"
+    );
+}

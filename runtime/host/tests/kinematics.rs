@@ -164,3 +164,46 @@ fn a_move_too_fast_for_the_joints_is_refused() {
             .is_ok()
     );
 }
+
+#[test]
+fn a_path_whose_first_pose_needs_other_joints_than_the_measured_ones_is_refused() {
+    use drom_core::Waypoint;
+    use drom_host::timing::{TimingOptions, time_waypoints};
+    let robot = robot("panda");
+    let chain = chain(&robot);
+    let home = chain
+        .inverse(&robot.home, &chain.mid_range())
+        .expect("home is reachable");
+    let line = |from: &Pose| -> Vec<Waypoint> {
+        (0..5)
+            .map(|i| {
+                let mut pose = *from;
+                pose.position.z += 0.001 * i as f64;
+                Waypoint::from_pose(&pose, -1.0)
+            })
+            .collect()
+    };
+    let limits = &robot.limits;
+    let options = TimingOptions::default();
+    // From where the arm is, as it is: timed.
+    assert!(time_waypoints(&line(&robot.home), limits, Some((&chain, &home)), &options).is_ok());
+    // The arm measured with its elbow 10° past the URDF's limit (a calibration that
+    // disagrees with the model): IK keeps the joint inside, so the planned path starts
+    // in another configuration than the arm's and would jump.
+    let mut beyond = home.clone();
+    let elbow = chain
+        .joints
+        .iter()
+        .position(|j| j.name == "panda_joint4")
+        .unwrap();
+    beyond[elbow] = chain.joints[elbow].upper + 10f64.to_radians();
+    // The path starts 2 mm from there (within the start tolerance): solved afresh.
+    let here = chain.forward(&beyond).translated([0.0, 0.0, 0.002]);
+    let error =
+        time_waypoints(&line(&here), limits, Some((&chain, &beyond)), &options).unwrap_err();
+    assert!(matches!(error, Infeasible::AwayFromStart { .. }), "{error}");
+    assert!(
+        error.to_string().contains("from where it is measured"),
+        "{error}"
+    );
+}
