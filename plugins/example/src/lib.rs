@@ -39,6 +39,10 @@ struct DriverConfig {
     /// Where the TCP starts, `[px, py, pz, qx, qy, qz, qw]`.
     #[serde(default = "default_tcp")]
     tcp: [f64; 7],
+    /// Fault injection for tests: the first trajectory stops this many seconds in and
+    /// `execute` fails, the arm left where it stopped (as a real arm's reflex would).
+    #[serde(default)]
+    fail_once_at_s: Option<f64>,
 }
 
 fn default_joints() -> usize {
@@ -53,6 +57,7 @@ fn default_tcp() -> [f64; 7] {
 pub struct Kinematic {
     config: DriverConfig,
     state: RobotState,
+    failed_once: bool,
 }
 
 fn parse<T: serde::de::DeserializeOwned>(config: &serde_json::Value) -> Result<T, PluginError> {
@@ -72,7 +77,11 @@ impl Open for Kinematic {
             joints: vec![0.0; config.joints],
             time_s: 0.0,
         };
-        Ok(Kinematic { config, state })
+        Ok(Kinematic {
+            config,
+            state,
+            failed_once: false,
+        })
     }
 }
 
@@ -115,6 +124,15 @@ impl Driver for Kinematic {
                 std::thread::sleep(std::time::Duration::from_secs_f64(
                     self.config.time_scale / RATE_HZ,
                 ));
+            }
+            if let Some(at) = self.config.fail_once_at_s
+                && !self.failed_once
+                && t >= at
+            {
+                self.failed_once = true;
+                return Err(PluginError::failed(format!(
+                    "injected fault: stopped at {t:.2} s of {duration:.2} s"
+                )));
             }
             let fraction = if duration > 0.0 { t / duration } else { 1.0 };
             if progress(fraction) == Flow::Cancel {

@@ -35,11 +35,16 @@ fn panda(tcp: [f64; 7], cube: [f64; 4]) -> Robot {
 /// The Panda's description driven by the example plugin, its TCP at `tcp`, seeing `objects`
 /// (the example perception's `objects` config).
 fn panda_seeing(tcp: [f64; 7], objects: serde_json::Value) -> Robot {
+    panda_driven(serde_json::json!({"robot": "panda", "tcp": tcp}), objects)
+}
+
+/// The Panda's description driven by the example plugin with `driver` as its config.
+fn panda_driven(driver: serde_json::Value, objects: serde_json::Value) -> Robot {
     let mut spec = load_robot(&root().join("robots/panda/robot.yaml")).unwrap();
     let yaml = |v: serde_json::Value| serde_yaml::to_value(v).unwrap();
     spec.driver = Some(PluginUse {
         plugin: "example".to_string(),
-        config: yaml(serde_json::json!({"robot": "panda", "tcp": tcp})),
+        config: yaml(driver),
     });
     spec.perception = Some(PluginUse {
         plugin: "example".to_string(),
@@ -309,4 +314,45 @@ fn a_skill_of_another_robot_is_refused_before_anything_moves() {
         starts.lock().unwrap().is_empty(),
         "no trajectory was asked for"
     );
+}
+
+#[test]
+fn after_a_driver_error_mid_motion_the_arm_is_where_it_stopped() {
+    let stack = skill("stack_cube");
+    let cube = [0.40, 0.0, 0.025, 30.0];
+    let tcp = hand_at_start_region_centre(&stack);
+    let robot = panda_driven(
+        serde_json::json!({"robot": "panda", "tcp": tcp, "fail_once_at_s": 0.05}),
+        serde_json::json!([{"id": "red", "type": "cube", "pose": cube}]),
+    );
+    let starts = Arc::new(Mutex::new(Vec::new()));
+    let mut executor =
+        RobotExecutor::new(robot, vec![stack], recording_source(starts.clone())).unwrap();
+    let before = executor.robot_pose();
+    let scene = executor.scene();
+    let error = executor
+        .execute(&call("stack_cube", "red"), &scene)
+        .unwrap_err();
+    assert!(error.contains("injected fault"), "{error}");
+    // The rise stopped part-way: the executor knows where, before anything is planned.
+    let measured = drom_plugin_sdk::Driver::state(&mut executor.robot_mut().driver)
+        .unwrap()
+        .tcp;
+    let after = executor.robot_pose();
+    let measured = Pose::from_xyz_quat(
+        [measured[0], measured[1], measured[2]],
+        [measured[3], measured[4], measured[5], measured[6]],
+    );
+    assert!(after.distance_m(&measured) < 1e-9);
+    assert!(
+        after.distance_m(&before) > 1e-4,
+        "the arm moved before it stopped"
+    );
+    // And the next call plans from there.
+    let scene = executor.scene();
+    executor
+        .execute(&call("stack_cube", "red"), &scene)
+        .unwrap();
+    let second = starts.lock().unwrap()[1].pose();
+    assert!(second.distance_m(&measured) < 1e-9);
 }
