@@ -670,6 +670,13 @@ fn bad_diffusion_arguments_are_named() {
         "{}",
         text(&budget.stderr)
     );
+    let every = drom(home.path(), &skills, &["train", "--checkpoint-every", "5x"]);
+    assert!(!every.status.success());
+    let said = text(&every.stderr);
+    assert!(
+        said.contains("--checkpoint-every") && said.contains("unknown unit `x`"),
+        "{said}"
+    );
     let object = drom(
         home.path(),
         &skills,

@@ -41,19 +41,10 @@ pub struct Staging {
 impl Generations {
     /// The generations of `dir`, kept beside it in `<dir>.generations/`.
     pub fn of(dir: &Path) -> Generations {
-        let name = dir
-            .file_name()
-            .map(|n| n.to_string_lossy().into_owned())
-            .unwrap_or_default();
         Generations {
             dir: dir.to_path_buf(),
-            root: dir.with_file_name(format!("{name}.generations")),
+            root: sibling(dir, "generations"),
         }
-    }
-
-    /// Where the generations are.
-    pub fn root(&self) -> &Path {
-        &self.root
     }
 
     /// The published generations' folders, oldest first.
@@ -66,9 +57,7 @@ impl Generations {
 
     /// The generation `dir` points to, if it is a link to one.
     pub fn current(&self) -> Option<PathBuf> {
-        let target = std::fs::read_link(&self.dir).ok()?;
-        let path = self.dir.parent().unwrap_or(Path::new(".")).join(target);
-        path.is_dir().then_some(path)
+        target_of(&self.dir).filter(|path| path.is_dir())
     }
 
     /// Starts the next generation: takes the writer's lock (waiting for another writer,
@@ -109,22 +98,6 @@ impl Generations {
         self.prune(keep.max(1), &published)?;
         drop(staging);
         Ok(published)
-    }
-
-    /// Publishes a folder written elsewhere on the same file system (moved, not copied).
-    pub fn adopt(
-        &self,
-        written: &Path,
-        keep: usize,
-        doing: &str,
-        waiting: impl FnOnce(&str),
-    ) -> Result<PathBuf, Error> {
-        let staging = self.begin(doing, waiting)?;
-        std::fs::remove_dir(&staging.path)
-            .map_err(|e| Error::io(&staging.path, "cannot replace", e))?;
-        std::fs::rename(written, &staging.path)
-            .map_err(|e| Error::io(written, "cannot move into the generations", e))?;
-        self.publish(staging, keep)
     }
 
     /// Points `link` at `target` by one rename of a new link over it. A plain folder at
@@ -195,7 +168,7 @@ impl Generations {
 
     fn prune(&self, keep: usize, published: &Path) -> Result<(), Error> {
         let all = self.numbered(false);
-        let previous = self.current_of(&sibling(&self.dir, "previous"));
+        let previous = target_of(&sibling(&self.dir, "previous"));
         let excess = all.len().saturating_sub(keep);
         for (_, path) in all.into_iter().take(excess) {
             if path == published || Some(&path) == previous.as_ref() {
@@ -205,11 +178,6 @@ impl Generations {
                 .map_err(|e| Error::io(&path, "cannot remove an old generation", e))?;
         }
         Ok(())
-    }
-
-    fn current_of(&self, link: &Path) -> Option<PathBuf> {
-        let target = std::fs::read_link(link).ok()?;
-        Some(link.parent().unwrap_or(Path::new(".")).join(target))
     }
 
     /// Numbered entries of the root, oldest first: published ones, or `.partial` ones.
@@ -240,6 +208,12 @@ impl Generations {
 enum Plain {
     KeepAsGeneration,
     Remove,
+}
+
+/// Where the symbolic link `link` points, resolved against its folder.
+fn target_of(link: &Path) -> Option<PathBuf> {
+    let target = std::fs::read_link(link).ok()?;
+    Some(link.parent().unwrap_or(Path::new(".")).join(target))
 }
 
 /// `dir` with `.suffix` after its name.
@@ -359,21 +333,5 @@ mod tests {
         let staging = generations.begin("testing", |_| {}).unwrap();
         assert_eq!(read(&dir).0, "new");
         drop(staging);
-    }
-
-    #[test]
-    fn a_folder_written_elsewhere_is_adopted_whole() {
-        let root = tempfile::tempdir().unwrap();
-        let dir = root.path().join("model");
-        let generations = Generations::of(&dir);
-        publish(&generations, "one");
-        let written = root.path().join("model.next");
-        std::fs::create_dir(&written).unwrap();
-        std::fs::write(written.join("a.txt"), "tuned").unwrap();
-        std::fs::write(written.join("b.txt"), "tuned").unwrap();
-        generations.adopt(&written, 3, "testing", |_| {}).unwrap();
-        assert!(!written.exists());
-        assert_eq!(read(&dir).0, "tuned");
-        assert_eq!(read(&root.path().join("model.previous")).0, "one");
     }
 }

@@ -57,11 +57,11 @@ pub fn save(
     history: &[EpochRecord],
     manifest: &CheckpointManifest,
 ) -> Result<(), DiffusionError> {
-    save_generation(dir, model, training, optimizer, history, manifest, None)
+    save_generation(dir, model, training, optimizer, history, manifest, None).map(drop)
 }
 
 /// [`save`], with the networks that serve some skills (from [`networks_serving`]) written
-/// into the new checkpoint and listed in its manifest.
+/// into the new checkpoint and listed in its manifest; returns the manifest written.
 pub fn save_serving(
     dir: &Path,
     model: &TemporalUnet,
@@ -70,7 +70,7 @@ pub fn save_serving(
     history: &[EpochRecord],
     manifest: &CheckpointManifest,
     served: &ServedNetworks,
-) -> Result<(), DiffusionError> {
+) -> Result<CheckpointManifest, DiffusionError> {
     save_generation(
         dir,
         model,
@@ -90,7 +90,7 @@ fn save_generation(
     history: &[EpochRecord],
     manifest: &CheckpointManifest,
     served: Option<&ServedNetworks>,
-) -> Result<(), DiffusionError> {
+) -> Result<CheckpointManifest, DiffusionError> {
     let generations = Generations::of(dir);
     // One writer of a checkpoint at a time.
     let staging = generations
@@ -112,7 +112,7 @@ fn save_generation(
         }
     };
     let weights = weights_bytes(dir, model)?;
-    let manifest = &CheckpointManifest {
+    let manifest = CheckpointManifest {
         weights_sha256: Some(drom_core::hash::hash_bytes(&weights)),
         served_by,
         ..manifest.clone()
@@ -124,12 +124,12 @@ fn save_generation(
     write(new.join(OPTIMIZER), optimizer)?;
     write(new.join(LOSSES), loss_csv(history).as_bytes())?;
     let json =
-        serde_json::to_vec_pretty(manifest).map_err(|e| checkpoint_error(dir, e.to_string()))?;
+        serde_json::to_vec_pretty(&manifest).map_err(|e| checkpoint_error(dir, e.to_string()))?;
     write(new.join(MANIFEST), &json)?;
     generations
         .publish(staging, KEPT_GENERATIONS)
         .map_err(|e| checkpoint_error(dir, e.to_string()))?;
-    Ok(())
+    Ok(manifest)
 }
 
 /// Puts the files under `from` at `to`, hard-linked where the file system allows (a

@@ -440,11 +440,7 @@ pub fn train(
                 record.elapsed_s += earlier_s;
             }
             let state = TrainOutcome {
-                model: match (&best, &average) {
-                    (Some((_, model)), _) => model.clone(),
-                    (None, Some(average)) => average.model().clone(),
-                    (None, None) => model.valid(),
-                },
+                model: weights_to_sample(&best, &average, &model),
                 training: average.is_some().then(|| model.valid()),
                 optimizer: optimizer_bytes(&optimizer)?,
                 history: records,
@@ -470,11 +466,7 @@ pub fn train(
     }
     let optimizer = optimizer_bytes(&optimizer)?;
     let training = average.is_some().then(|| model.valid());
-    let model = match (best, average) {
-        (Some((_, model)), _) => model,
-        (None, Some(average)) => average.model().clone(),
-        (None, None) => model.valid(),
-    };
+    let model = weights_to_sample(&best, &average, &model);
     Ok(TrainOutcome {
         model,
         training,
@@ -545,6 +537,20 @@ fn language_centroid(cond: &crate::data::SkillConditioning) -> Vec<f32> {
 
 fn dot(a: &[f32], b: &[f32]) -> f32 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// The weights a run samples: those with the best validation loss, else the moving
+/// average, else the raw weights.
+fn weights_to_sample(
+    best: &Option<(f64, TemporalUnet)>,
+    average: &Option<WeightAverage>,
+    model: &TemporalUnet,
+) -> TemporalUnet {
+    match (best, average) {
+        (Some((_, best)), _) => best.clone(),
+        (None, Some(average)) => average.model().clone(),
+        (None, None) => model.valid(),
+    }
 }
 
 fn optimizer_bytes(optimizer: &ModuleOptimizer) -> Result<Vec<u8>, DiffusionError> {

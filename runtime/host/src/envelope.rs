@@ -1,6 +1,7 @@
 //! The safety envelope: every trajectory is checked here before any driver sees it.
 //! A trajectory that breaks a limit is refused, never clamped.
 
+use drom_core::Pose;
 use drom_core::robot::{Aabb, MotionLimits};
 use drom_plugin_sdk::{
     Driver, ExecutionReport, Flow, PluginError, ResetRequest, RobotDescription, RobotState,
@@ -182,16 +183,9 @@ impl SafetyEnvelope {
         tcp: &[f64; 7],
     ) -> Result<(), Violation> {
         let first = samples.first().ok_or(Violation::Empty)?;
-        let distance = (0..3)
-            .map(|i| (first[1 + i] - tcp[i]).powi(2))
-            .sum::<f64>()
-            .sqrt();
-        let norms = (0..4).map(|i| first[4 + i].powi(2)).sum::<f64>().sqrt()
-            * (0..4).map(|i| tcp[3 + i].powi(2)).sum::<f64>().sqrt();
-        let dot = ((0..4).map(|i| first[4 + i] * tcp[3 + i]).sum::<f64>() / norms.max(1e-12))
-            .abs()
-            .min(1.0);
-        let angle = 2.0 * dot.acos();
+        let pose = |p: &[f64]| Pose::from_xyz_quat([p[0], p[1], p[2]], [p[3], p[4], p[5], p[6]]);
+        let (planned, measured) = (pose(&first[1..8]), pose(tcp));
+        let (distance, angle) = (planned.distance_m(&measured), planned.angle_rad(&measured));
         let limits = &self.limits;
         if distance > limits.start_tolerance_m || angle > limits.start_tolerance_rad {
             return Err(Violation::AwayFromStart {

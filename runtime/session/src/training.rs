@@ -203,7 +203,7 @@ fn best_loss_of(history: &[EpochRecord]) -> f64 {
 struct Durable<'a> {
     inner: &'a mut dyn TrainObserver,
     every: Option<Duration>,
-    save: &'a dyn Fn(&TrainOutcome) -> Result<(), SessionError>,
+    save: &'a dyn Fn(&TrainOutcome) -> Result<CheckpointManifest, SessionError>,
     note: &'a (dyn Fn(&str) + Sync),
 }
 
@@ -457,8 +457,8 @@ pub fn run_training(
             weights_sha256: None,
         })
     };
-    let save = |outcome: &TrainOutcome| -> Result<(), SessionError> {
-        checkpoint::save_serving(
+    let save = |outcome: &TrainOutcome| -> Result<CheckpointManifest, SessionError> {
+        Ok(checkpoint::save_serving(
             &dir,
             &outcome.model,
             outcome.training.as_ref(),
@@ -466,8 +466,7 @@ pub fn run_training(
             &outcome.history,
             &manifest_of(outcome)?,
             &served,
-        )?;
-        Ok(())
+        )?)
     };
     let mut durable = Durable {
         inner: observer,
@@ -476,8 +475,7 @@ pub fn run_training(
         note,
     };
     let outcome = train(&set, &config, options, &mut durable)?;
-    save(&outcome)?;
-    let ckpt = checkpoint::read_manifest(&dir)?;
+    let ckpt = save(&outcome)?;
     let best_loss = ckpt.best_loss;
     Ok(Trained {
         manifest: ckpt,
