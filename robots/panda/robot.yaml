@@ -28,6 +28,16 @@ limits:
   start_tolerance_mm: 5
   start_tolerance_deg: 3
   start_joint_tolerance_deg: 5
+  # Joint accelerations and jerks, base to tip, checked with the arm at rest before and
+  # after each trajectory (Franka's published limits for the Panda (FER)).
+  joint_acceleration_rad_s2: [15, 7.5, 10, 12.5, 15, 20, 20]
+  joint_jerk_rad_s3: [7500, 3750, 5000, 6250, 7500, 10000, 10000]
+  # The watchdog stops a motion planned for d seconds still running after
+  # watchdog_factor × d + watchdog_slack_s; any other driver call must answer within
+  # call_timeout_s. A driver that does not is treated as hung.
+  watchdog_factor: 1.5
+  watchdog_slack_s: 2.0
+  call_timeout_s: 30
 # The MuJoCo plugin simulates this arm (plugins/mujoco); driver and perception share the
 # world named `panda`. A real arm would name its own driver plugin here.
 driver:

@@ -43,6 +43,10 @@ struct DriverConfig {
     /// `execute` fails, the arm left where it stopped (as a real arm's reflex would).
     #[serde(default)]
     fail_once_at_s: Option<f64>,
+    /// Fault injection for tests: the first `execute` sleeps this many wall-clock seconds
+    /// before it starts, reporting no progress (a hung controller connection).
+    #[serde(default)]
+    hang_once_s: Option<f64>,
 }
 
 fn default_joints() -> usize {
@@ -58,6 +62,9 @@ pub struct Kinematic {
     config: DriverConfig,
     state: RobotState,
     failed_once: bool,
+    hung_once: bool,
+    /// How many times `stop` was called, for `{"stops": true}`.
+    stops: u64,
 }
 
 fn parse<T: serde::de::DeserializeOwned>(config: &serde_json::Value) -> Result<T, PluginError> {
@@ -81,6 +88,8 @@ impl Open for Kinematic {
             config,
             state,
             failed_once: false,
+            hung_once: false,
+            stops: 0,
         })
     }
 }
@@ -111,6 +120,12 @@ impl Driver for Kinematic {
         trajectory: &TimedTrajectory,
         progress: &mut dyn FnMut(f64) -> Flow,
     ) -> Result<ExecutionReport, PluginError> {
+        if let Some(seconds) = self.config.hang_once_s
+            && !self.hung_once
+        {
+            self.hung_once = true;
+            std::thread::sleep(std::time::Duration::from_secs_f64(seconds));
+        }
         let duration = trajectory.duration_s();
         let ticks = (duration * RATE_HZ).ceil().max(1.0) as usize;
         let started = self.state.time_s;
@@ -150,7 +165,16 @@ impl Driver for Kinematic {
     }
 
     fn stop(&mut self) -> Result<(), PluginError> {
+        self.stops += 1;
         Ok(())
+    }
+
+    /// `{"stops": true}`: how many times the host called `stop`.
+    fn query(&mut self, question: &serde_json::Value) -> Result<serde_json::Value, PluginError> {
+        if question.get("stops").is_some() {
+            return Ok(serde_json::json!({"stops": self.stops}));
+        }
+        Err(PluginError::unsupported("query (only {\"stops\": true})"))
     }
 }
 

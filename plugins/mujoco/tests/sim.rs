@@ -23,7 +23,8 @@ fn down(yaw_deg: f64) -> UnitQuaternion<f64> {
 }
 
 /// Straight segments from the measured TCP `start` (`[x, y, z, qx, qy, qz, qw]`) between
-/// key poses, each `(position, yaw, gripper, seconds)`, sampled at 50 Hz.
+/// key poses, each `(position, yaw, gripper, seconds)`, sampled at 50 Hz, each starting
+/// and ending at rest.
 fn path(start: [f64; 7], keys: &[([f64; 3], f64, f64, f64)]) -> Vec<[f64; 9]> {
     let mut samples = Vec::new();
     let measured = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
@@ -36,10 +37,12 @@ fn path(start: [f64; 7], keys: &[([f64; 3], f64, f64, f64)]) -> Vec<[f64; 9]> {
         let (to, to_q) = (Vector3::from(to), down(yaw));
         let n = (seconds * 50.0).ceil() as usize;
         for k in 1..=n {
-            let s = k as f64 / n as f64;
+            let u = k as f64 / n as f64;
+            // From rest to rest, as the joints' acceleration limits ask.
+            let s = u * u * (3.0 - 2.0 * u);
             let p = from + (to - from) * s;
             let q = from_q.slerp(&to_q, s);
-            samples.push(sample(t0 + s * seconds, &p, &q, gripper));
+            samples.push(sample(t0 + u * seconds, &p, &q, gripper));
         }
         (from, from_q, t0) = (to, to_q, t0 + seconds);
     }
@@ -302,4 +305,83 @@ fn after_a_pick_the_next_call_starts_with_the_gripper_closed() {
     let starts = starts.lock().unwrap();
     assert_eq!(starts[0].gripper(), -1.0);
     assert_eq!(starts[1].gripper(), 1.0);
+}
+
+/// The pick's path from where the arm is, admitted.
+fn pick_path(robot: &mut Robot) -> drom_plugin_sdk::TimedTrajectory {
+    let start = robot.driver.state().unwrap().tcp;
+    let samples = path(
+        start,
+        &[
+            ([0.45, 0.1, 0.15], 0.0, -1.0, 2.0),
+            ([0.45, 0.1, 0.025], 0.0, -1.0, 1.5),
+            ([0.45, 0.1, 0.225], 0.0, -1.0, 1.5),
+        ],
+    );
+    robot.driver.envelope().admit(samples).unwrap()
+}
+
+fn tcp_of(robot: &mut Robot) -> Vector3<f64> {
+    let tcp = robot.driver.state().unwrap().tcp;
+    Vector3::new(tcp[0], tcp[1], tcp[2])
+}
+
+#[test]
+fn a_stop_mid_motion_ends_it_holds_the_arm_and_refuses_the_next_motion() {
+    let mut robot = panda("stop");
+    let stopper = robot.stopper();
+    reset(&mut robot, Vec::new());
+    let trajectory = pick_path(&mut robot);
+    let full = std::time::Instant::now();
+    robot
+        .driver
+        .execute(&trajectory, &mut |_| Flow::Continue)
+        .unwrap();
+    let wall = full.elapsed();
+    let end = tcp_of(&mut robot);
+    // Stops at five points of the motion, each from a fresh start.
+    for (i, fraction) in [0.1, 0.3, 0.5, 0.7, 0.9].into_iter().enumerate() {
+        reset(&mut robot, Vec::new());
+        stopper.clear();
+        let trajectory = pick_path(&mut robot);
+        let asker = stopper.clone();
+        let delay = wall.mul_f64(fraction);
+        let thread = std::thread::spawn(move || {
+            std::thread::sleep(delay);
+            asker.request("test");
+        });
+        let result = robot.driver.execute(&trajectory, &mut |_| Flow::Continue);
+        thread.join().unwrap();
+        let Err(error) = result else {
+            // The motion finished before the stop came (a loaded machine): nothing to see.
+            continue;
+        };
+        assert_eq!(error.kind, drom_plugin_sdk::ErrorKind::Cancelled, "{error}");
+        let record = robot.driver.inner().last_stop().unwrap().clone();
+        assert!(record.during_motion, "stop {i}");
+        // Held: the arm stays where it stopped, short of the motion's end.
+        let stopped = tcp_of(&mut robot);
+        robot
+            .driver
+            .query(&serde_json::json!({"wait_s": 1.0}))
+            .unwrap();
+        let later = tcp_of(&mut robot);
+        assert!(
+            (later - stopped).norm() < 0.003,
+            "stop {i}: the arm drifted {:.1} mm after stopping",
+            (later - stopped).norm() * 1e3
+        );
+        assert!(
+            (stopped - end).norm() > 0.005,
+            "stop {i}: it reached the end"
+        );
+        // Nothing moves until the stop is cleared (the next command).
+        let from_here = pick_path(&mut robot);
+        let refused = robot
+            .driver
+            .execute(&from_here, &mut |_| Flow::Continue)
+            .unwrap_err();
+        assert!(refused.message.contains("no motion runs"), "{refused}");
+        assert_eq!(tcp_of(&mut robot), later);
+    }
 }

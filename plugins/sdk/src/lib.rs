@@ -61,10 +61,14 @@ pub enum Flow {
 /// commands in [−1 open, +1 closed].
 ///
 /// # Implementation
-/// `execute` blocks until the motion is over, calling `progress` at least every 100 ms of
-/// motion; when it returns [`Flow::Cancel`] the driver brings the robot to a stop and
-/// returns [`ErrorKind::Cancelled`]. The host has checked the trajectory against the
-/// robot's limits before calling; a driver still refuses what it cannot do.
+/// `execute` blocks until the motion is over, calling `progress` at least every 10 ms of
+/// wall time: it is how a stop reaches a motion in progress (Ctrl-C, `:stop`, the host's
+/// watchdog). When it returns [`Flow::Cancel`] the driver brings the robot to a stop and
+/// returns [`ErrorKind::Cancelled`]; the host then calls [`Driver::stop`]. The host runs
+/// every call on one thread of its own and gives up on a driver that does not answer in
+/// time (`robot.yaml` `limits.call_timeout_s`, or 2 s after a cancel), refusing every
+/// later call. The host has checked the trajectory against the robot's limits before
+/// calling; a driver still refuses what it cannot do.
 pub trait Driver: Send {
     /// The robot: name, joints and limits.
     fn describe(&self) -> Result<RobotDescription, PluginError>;

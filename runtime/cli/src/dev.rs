@@ -166,9 +166,17 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
     let (lines_tx, mut lines) = mpsc::unbounded_channel::<String>();
     // The prompt comes back once the answer is printed.
     let (answered_tx, answered_rx) = std::sync::mpsc::channel::<()>();
+    let robot_attached = session.stopper().is_some();
+    if let Some(stopper) = session.stopper() {
+        // Ctrl-C while a request runs stops the arm (at the prompt it clears the line);
+        // a second Ctrl-C before the next request quits.
+        crate::interrupt::stop_robot_on_ctrl_c(stopper)?;
+    }
     if interactive {
         let history = home.path().join("dev_history.txt");
-        std::thread::spawn(move || read_terminal(&lines_tx, &answered_rx, &history));
+        std::thread::spawn(move || {
+            read_terminal(&lines_tx, &answered_rx, &history, robot_attached)
+        });
     } else {
         tokio::spawn(async move {
             let mut stdin = tokio::io::BufReader::new(tokio::io::stdin()).lines();
@@ -179,20 +187,69 @@ async fn session(cli: &Cli, args: &DevArgs) -> anyhow::Result<ExitCode> {
             }
         });
     }
-    while let Some(line) = lines.recv().await {
-        let line = line.trim().to_string();
-        if matches!(line.as_str(), ":quit" | ":q" | ":exit") {
-            break;
+    // One request runs at a time; lines typed meanwhile wait their turn, except `:stop`,
+    // answered at once. With a robot attached the prompt comes back as soon as a request
+    // starts, so that `:stop` can be typed while the arm moves.
+    let mut running: Option<tokio::task::JoinHandle<drom_session::Answer>> = None;
+    let mut waiting: std::collections::VecDeque<String> = std::collections::VecDeque::new();
+    let mut input_open = true;
+    loop {
+        if running.is_none() {
+            // Start the next waiting line, if any.
+            while let Some(line) = waiting.pop_front() {
+                if matches!(line.as_str(), ":quit" | ":q" | ":exit") {
+                    input_open = false;
+                    waiting.clear();
+                    break;
+                }
+                if line == ":reload" {
+                    // Answered by the rebuild's own event.
+                    let _ = reload_tx.send(());
+                    let _ = answered_tx.send(());
+                    continue;
+                }
+                let worker = session.clone();
+                running = Some(tokio::task::spawn_blocking(move || worker.answer(&line)));
+                if robot_attached {
+                    let _ = answered_tx.send(());
+                }
+                break;
+            }
+            if running.is_none() && !input_open {
+                break;
+            }
         }
-        if line == ":reload" {
-            // Answered by the rebuild's own event.
-            let _ = reload_tx.send(());
-        } else if !line.is_empty() {
-            let worker = session.clone();
-            let answer = tokio::task::spawn_blocking(move || worker.answer(&line)).await?;
-            emit(cli.json, &answer, || render(&answer));
+        tokio::select! {
+            line = lines.recv(), if input_open => match line {
+                None => input_open = false,
+                Some(line) => {
+                    let line = line.trim().to_string();
+                    if line == ":stop" {
+                        let answer = session.answer(&line);
+                        emit(cli.json, &answer, || render(&answer));
+                        let _ = answered_tx.send(());
+                    } else if line.is_empty() {
+                        let _ = answered_tx.send(());
+                    } else {
+                        waiting.push_back(line);
+                    }
+                }
+            },
+            answer = async {
+                match running.as_mut() {
+                    Some(request) => request.await,
+                    None => std::future::pending().await,
+                }
+            },
+                if running.is_some() => {
+                running = None;
+                let answer = answer?;
+                emit(cli.json, &answer, || render(&answer));
+                if !robot_attached {
+                    let _ = answered_tx.send(());
+                }
+            }
         }
-        let _ = answered_tx.send(());
     }
     drop(events_tx);
     drop(reload_tx);
@@ -206,6 +263,7 @@ fn read_terminal(
     lines: &mpsc::UnboundedSender<String>,
     answered: &std::sync::mpsc::Receiver<()>,
     history: &Path,
+    robot_attached: bool,
 ) {
     let Ok(mut editor) = rustyline::DefaultEditor::new() else {
         return;
@@ -221,8 +279,15 @@ fn read_terminal(
                     return;
                 }
             }
-            // Ctrl-C clears the line, as in a shell; Ctrl-D ends the session.
-            Err(rustyline::error::ReadlineError::Interrupted) => {}
+            // Ctrl-C clears the line, as in a shell, and with a robot attached stops it
+            // (the prompt is back while a request runs); Ctrl-D ends the session.
+            Err(rustyline::error::ReadlineError::Interrupted) => {
+                if robot_attached
+                    && (lines.send(":stop".to_string()).is_err() || answered.recv().is_err())
+                {
+                    return;
+                }
+            }
             Err(_) => return,
         }
     }
@@ -411,6 +476,11 @@ fn render_command(command: &Command) -> String {
         Command::Status(status) => serde_json::to_string_pretty(status).unwrap_or_default(),
         Command::Run(report) => render_script(report, "ran:"),
         Command::Train(started) => render_started(started),
+        Command::Stop { robot: false, .. } => "no robot attached: nothing to stop".to_string(),
+        Command::Stop { running: true, .. } => {
+            "stopping the arm: the motion in progress and the rest of the request".to_string()
+        }
+        Command::Stop { .. } => "nothing is running on the robot".to_string(),
     }
 }
 

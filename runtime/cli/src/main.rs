@@ -23,6 +23,7 @@
 mod augment;
 mod dev;
 mod diffusion;
+mod interrupt;
 mod language;
 mod load;
 mod plot;

@@ -314,6 +314,7 @@ fn run_on_robot(
         .get(robot_id)
         .with_context(|| format!("no robot `{robot_id}` in {}", cli.robots.display()))?;
     let robot = drom_session::open_robot(spec)?;
+    crate::interrupt::stop_robot_on_ctrl_c(robot.stopper())?;
     let source = ready(cli, model)
         .context("running on a robot needs a trained diffusion model (`drom train`)")?
         .candidate_source(10);

@@ -423,6 +423,28 @@ fn a_session_with_a_robot_runs_each_request_in_the_simulator() {
     let detail = calls[0]["detail"].as_str().unwrap();
     assert!(detail.contains("candidate"), "{answer}");
     assert_eq!(answer["ok"], calls[0]["success"], "{answer}");
+    // `:stop` is answered while a request runs (it does not wait its turn), and the
+    // request it stopped says so; the next request moves again.
+    session.send("pick up the red cube");
+    session.send(":stop");
+    let first = session.next(Duration::from_secs(60), "an answer", |v| {
+        v.get("event").is_none()
+    });
+    assert_eq!(
+        first["command"], "stop",
+        "`:stop` waited for the request: {first}"
+    );
+    assert_eq!(first["robot"], true, "{first}");
+    let stopped = session.next(Duration::from_secs(60), "the request's answer", |v| {
+        v.get("event").is_none()
+    });
+    if first["running"] == true {
+        assert_eq!(stopped["ok"], false, "{stopped}");
+        assert!(stopped.to_string().contains("stopped (:stop)"), "{stopped}");
+    }
+    let again = session.ask("pick up the red cube");
+    assert!(!again.to_string().contains("stopped (:stop)"), "{again}");
+    assert_eq!(again["robot"], "panda", "{again}");
     // The run went to the session's rerun recording (its contents: drom-viewer's tests).
     drop(session);
     let bytes = std::fs::read(&recording).unwrap();

@@ -61,6 +61,12 @@ pub struct KinematicsSpec {
     pub tip_link: String,
     /// The TCP in the tip link's frame.
     pub tcp_offset: Pose,
+    /// Per joint, base to tip: the largest acceleration a trajectory may ask, rad/s²
+    /// (`limits.joint_acceleration_rad_s2`); empty when not checked.
+    pub max_acceleration_rad_s2: Vec<f64>,
+    /// Per joint: the largest jerk, rad/s³ (`limits.joint_jerk_rad_s3`); empty when not
+    /// checked.
+    pub max_jerk_rad_s3: Vec<f64>,
 }
 
 /// Cartesian speed limits, checked on every timed trajectory before a driver sees it.
@@ -81,6 +87,14 @@ pub struct MotionLimits {
     /// How far the first waypoint's joints (by IK from the measured ones) may be from the
     /// measured joints, radians, per joint.
     pub start_joint_tolerance_rad: f64,
+    /// The watchdog stops a motion planned for `d` seconds still running after
+    /// `watchdog_factor × d + watchdog_slack_s` seconds.
+    pub watchdog_factor: f64,
+    /// See [`MotionLimits::watchdog_factor`].
+    pub watchdog_slack_s: f64,
+    /// Every other driver call must answer within this, seconds; one that does not is
+    /// treated as hung.
+    pub call_timeout_s: f64,
 }
 
 impl Default for MotionLimits {
@@ -93,6 +107,9 @@ impl Default for MotionLimits {
             start_tolerance_m: 0.005,
             start_tolerance_rad: 3f64.to_radians(),
             start_joint_tolerance_rad: 5f64.to_radians(),
+            watchdog_factor: 1.5,
+            watchdog_slack_s: 2.0,
+            call_timeout_s: 30.0,
         }
     }
 }
@@ -161,6 +178,16 @@ struct LimitsFile {
     start_tolerance_deg: Option<f64>,
     #[serde(default)]
     start_joint_tolerance_deg: Option<f64>,
+    #[serde(default)]
+    joint_acceleration_rad_s2: Option<Vec<f64>>,
+    #[serde(default)]
+    joint_jerk_rad_s3: Option<Vec<f64>>,
+    #[serde(default)]
+    watchdog_factor: Option<f64>,
+    #[serde(default)]
+    watchdog_slack_s: Option<f64>,
+    #[serde(default)]
+    call_timeout_s: Option<f64>,
 }
 
 #[derive(Deserialize)]
@@ -218,13 +245,15 @@ pub fn load_robot(path: &Path) -> Result<RobotSpec, Error> {
     let workspace = check_box(path, &text, &[Step::Key("workspace")], &file.workspace)?;
     let rpy = file.home.rpy_deg.map(f64::to_radians);
     let folder = path.parent().unwrap_or(Path::new("."));
-    let kinematics = file.kinematics.map(|k| KinematicsSpec {
+    let mut kinematics = file.kinematics.map(|k| KinematicsSpec {
         urdf: folder.join(k.urdf),
         base_link: k.base_link,
         tip_link: k.tip_link,
         tcp_offset: k.tcp_offset.map_or_else(Pose::identity, |offset| {
             Pose::from_xyz_rpy(offset.position, offset.rpy_deg.map(f64::to_radians))
         }),
+        max_acceleration_rad_s2: Vec::new(),
+        max_jerk_rad_s3: Vec::new(),
     });
     let limits = match file.limits {
         None => MotionLimits::default(),
@@ -252,7 +281,54 @@ pub fn load_robot(path: &Path) -> Result<RobotSpec, Error> {
             let optional = |name: &str, value: Option<f64>, max: f64, default: f64| {
                 value.map_or(Ok(default), |v| positive(name, v, max).map(|()| v))
             };
+            let per_joint = |name: &str, values: Option<Vec<f64>>, max: f64| {
+                let values = values.unwrap_or_default();
+                for &value in &values {
+                    positive(name, value, max)?;
+                }
+                if !values.is_empty() && kinematics.is_none() {
+                    return Err(Error::invalid(
+                        field_location(path, &text, &at, name),
+                        "joint limits only with a `kinematics` section",
+                        format!("{} values", values.len()),
+                    ));
+                }
+                Ok(values)
+            };
+            let acceleration = per_joint(
+                "joint_acceleration_rad_s2",
+                limits.joint_acceleration_rad_s2,
+                1e3,
+            )?;
+            let jerk = per_joint("joint_jerk_rad_s3", limits.joint_jerk_rad_s3, 1e6)?;
+            if let Some(kinematics) = kinematics.as_mut() {
+                kinematics.max_acceleration_rad_s2 = acceleration;
+                kinematics.max_jerk_rad_s3 = jerk;
+            }
             MotionLimits {
+                watchdog_factor: match limits.watchdog_factor {
+                    Some(factor) if !(1.0..=100.0).contains(&factor) => {
+                        return Err(Error::invalid(
+                            field_location(path, &text, &at, "watchdog_factor"),
+                            "a number in [1, 100]",
+                            factor.to_string(),
+                        ));
+                    }
+                    Some(factor) => factor,
+                    None => defaults.watchdog_factor,
+                },
+                watchdog_slack_s: optional(
+                    "watchdog_slack_s",
+                    limits.watchdog_slack_s,
+                    600.0,
+                    defaults.watchdog_slack_s,
+                )?,
+                call_timeout_s: optional(
+                    "call_timeout_s",
+                    limits.call_timeout_s,
+                    3600.0,
+                    defaults.call_timeout_s,
+                )?,
                 max_tcp_speed_m_s: limits.max_tcp_speed_m_s,
                 max_tcp_angular_speed_rad_s: limits.max_tcp_angular_speed_deg_s.to_radians(),
                 joint_speed_fraction: limits.joint_speed_fraction,
@@ -369,6 +445,50 @@ driver:
             "{error}"
         );
         assert!(error.to_string().contains("(0, 50]"), "{error}");
+    }
+
+    #[test]
+    fn joint_dynamics_and_deadlines_load_and_are_checked() {
+        let robot = load(ROBOT_YAML).unwrap();
+        assert_eq!(robot.limits.watchdog_factor, 1.5);
+        assert_eq!(robot.limits.call_timeout_s, 30.0);
+        let with_kinematics = ROBOT_YAML.replace(
+            "limits:\n",
+            "kinematics: {urdf: arm.urdf, base_link: base, tip_link: tip}\nlimits:\n",
+        );
+        let dynamics = with_kinematics.replace(
+            "joint_speed_fraction: 0.8\n",
+            "joint_speed_fraction: 0.8\n  joint_acceleration_rad_s2: [10, 5]\n  joint_jerk_rad_s3: [100, 50]\n  watchdog_factor: 2\n  watchdog_slack_s: 0.5\n",
+        );
+        let robot = load(&dynamics).unwrap();
+        let kinematics = robot.kinematics.unwrap();
+        assert_eq!(kinematics.max_acceleration_rad_s2, vec![10.0, 5.0]);
+        assert_eq!(kinematics.max_jerk_rad_s3, vec![100.0, 50.0]);
+        assert_eq!(
+            (robot.limits.watchdog_factor, robot.limits.watchdog_slack_s),
+            (2.0, 0.5)
+        );
+        let field = |text: &str| {
+            let error = load(text).unwrap_err();
+            (error.location().field.clone(), error.to_string())
+        };
+        let (at, message) = field(&dynamics.replace("[10, 5]", "[10, -5]"));
+        assert_eq!(
+            at.as_deref(),
+            Some("limits.joint_acceleration_rad_s2"),
+            "{message}"
+        );
+        // Without kinematics there is no joint to limit.
+        let (at, message) = field(&ROBOT_YAML.replace(
+            "joint_speed_fraction: 0.8\n",
+            "joint_speed_fraction: 0.8\n  joint_jerk_rad_s3: [100]\n",
+        ));
+        assert_eq!(at.as_deref(), Some("limits.joint_jerk_rad_s3"), "{message}");
+        assert!(message.contains("kinematics"), "{message}");
+        // A watchdog that would stop motions before their end.
+        let (at, message) = field(&dynamics.replace("watchdog_factor: 2", "watchdog_factor: 0.5"));
+        assert_eq!(at.as_deref(), Some("limits.watchdog_factor"), "{message}");
+        assert!(message.contains("[1, 100]"), "{message}");
     }
 
     #[test]

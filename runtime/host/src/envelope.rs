@@ -8,6 +8,8 @@ use drom_plugin_sdk::{
     SAMPLE_WIDTH, TimedTrajectory,
 };
 
+use crate::kinematics::{Chain, Infeasible};
+
 /// Why a trajectory was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[non_exhaustive]
@@ -201,16 +203,35 @@ impl SafetyEnvelope {
 
 /// Wraps any driver: refuses every trajectory outside the envelope, or one that does not
 /// start where the arm is (its state read just before), before the driver is called;
-/// forwards everything else unchanged.
+/// with the arm's kinematics, also one whose joints would leave their limits, start in
+/// another configuration, or move, accelerate or jerk beyond their limits. Forwards
+/// everything else unchanged.
 pub struct Guarded<D> {
     inner: D,
     envelope: SafetyEnvelope,
+    chain: Option<Chain>,
 }
 
 impl<D: Driver> Guarded<D> {
     /// Guards `inner` with `envelope`.
     pub fn new(inner: D, envelope: SafetyEnvelope) -> Guarded<D> {
-        Guarded { inner, envelope }
+        Guarded {
+            inner,
+            envelope,
+            chain: None,
+        }
+    }
+
+    /// Also checks every trajectory in joint space, tracked by `chain` from the measured
+    /// joints.
+    pub fn with_chain(mut self, chain: Chain) -> Guarded<D> {
+        self.chain = Some(chain);
+        self
+    }
+
+    /// The driver inside.
+    pub fn inner(&self) -> &D {
+        &self.inner
     }
 
     /// The envelope.
@@ -246,6 +267,19 @@ impl<D: Driver> Driver for Guarded<D> {
         self.envelope
             .check_start(trajectory.samples(), &measured.tcp)
             .map_err(refused)?;
+        if let Some(chain) = &self.chain {
+            check_joints(
+                chain,
+                &self.envelope.limits,
+                trajectory.samples(),
+                &measured,
+            )
+            .map_err(|infeasible| {
+                PluginError::invalid(format!(
+                    "refused by the safety envelope (joints): {infeasible}"
+                ))
+            })?;
+        }
         self.inner.execute(trajectory, progress)
     }
 
@@ -259,6 +293,52 @@ impl<D: Driver> Driver for Guarded<D> {
 
     fn query(&mut self, question: &serde_json::Value) -> Result<serde_json::Value, PluginError> {
         self.inner.query(question)
+    }
+}
+
+/// Tracks `samples` from the measured joints and checks them against the chain's limits.
+/// A driver whose joints are not this chain's (another length, or not where its TCP is)
+/// is judged by its TCP alone.
+fn check_joints(
+    chain: &Chain,
+    limits: &MotionLimits,
+    samples: &[[f64; SAMPLE_WIDTH]],
+    measured: &RobotState,
+) -> Result<(), Infeasible> {
+    if measured.joints.len() != chain.dof() {
+        return Ok(());
+    }
+    let tcp = measured.tcp;
+    let reported = Pose::from_xyz_quat([tcp[0], tcp[1], tcp[2]], [tcp[3], tcp[4], tcp[5], tcp[6]]);
+    let here = chain.forward(&measured.joints);
+    if here.distance_m(&reported) > limits.start_tolerance_m
+        || here.angle_rad(&reported) > limits.start_tolerance_rad
+    {
+        return Ok(());
+    }
+    let poses: Vec<Pose> = samples
+        .iter()
+        .map(|s| Pose::from_xyz_quat([s[1], s[2], s[3]], [s[4], s[5], s[6], s[7]]))
+        .collect();
+    let times: Vec<f64> = samples.iter().map(|s| s[0]).collect();
+    let path = chain.track(
+        &poses,
+        &times,
+        &measured.joints,
+        limits.joint_speed_fraction,
+    )?;
+    match path
+        .first()
+        .and_then(|first| chain.farthest_joint(first, &measured.joints))
+    {
+        Some((joint, off)) if off > limits.start_joint_tolerance_rad => {
+            Err(Infeasible::AwayFromStart {
+                joint,
+                degrees: off.to_degrees(),
+                tolerance_deg: limits.start_joint_tolerance_rad.to_degrees(),
+            })
+        }
+        _ => Ok(()),
     }
 }
 

@@ -40,6 +40,10 @@ pub struct ChainJoint {
     pub upper: f64,
     /// Speed limit, rad/s.
     pub max_velocity: f64,
+    /// Acceleration limit, rad/s², when the robot gives one.
+    pub max_acceleration: Option<f64>,
+    /// Jerk limit, rad/s³, when the robot gives one.
+    pub max_jerk: Option<f64>,
 }
 
 fn limits_note(at_limit: &[String]) -> String {
@@ -92,6 +96,23 @@ pub enum Infeasible {
         /// The robot's tolerance, degrees.
         tolerance_deg: f64,
     },
+    /// A joint's acceleration or jerk would exceed its limit, the arm at rest before the
+    /// first sample and after the last.
+    #[error("sample {sample}: joint `{joint}` {what} {value:.1}, limit {limit:.1}")]
+    JointTooAbrupt {
+        /// The sample it happens at.
+        sample: usize,
+        /// Joint name.
+        joint: String,
+        /// `acceleration (rad/s²)` or `jerk (rad/s³)`.
+        what: &'static str,
+        /// The time derivative's order: 2 for acceleration, 3 for jerk.
+        order: u8,
+        /// Required value.
+        value: f64,
+        /// Allowed value.
+        limit: f64,
+    },
     /// A joint would move faster than allowed.
     #[error("waypoints {waypoint}..{}: joint `{joint}` at {speed:.2} rad/s, limit {limit:.2} rad/s", .waypoint + 1)]
     JointTooFast {
@@ -134,13 +155,42 @@ impl Chain {
             path: spec.urdf.clone(),
             message: format!("cannot read URDF: {error}"),
         })?;
-        Chain::from_urdf(
+        let mut chain = Chain::from_urdf(
             &robot,
             &spec.urdf,
             &spec.base_link,
             &spec.tip_link,
             &spec.tcp_offset,
-        )
+        )?;
+        chain
+            .limit_dynamics(&spec.max_acceleration_rad_s2, &spec.max_jerk_rad_s3)
+            .map_err(|message| HostError::Robot {
+                path: spec.urdf.clone(),
+                message,
+            })?;
+        Ok(chain)
+    }
+
+    /// Sets every joint's acceleration and jerk limits, base to tip; an empty list leaves
+    /// that limit unchecked.
+    pub fn limit_dynamics(&mut self, acceleration: &[f64], jerk: &[f64]) -> Result<(), String> {
+        for (values, what) in [
+            (acceleration, "joint_acceleration_rad_s2"),
+            (jerk, "joint_jerk_rad_s3"),
+        ] {
+            if !values.is_empty() && values.len() != self.joints.len() {
+                return Err(format!(
+                    "robot.yaml `limits.{what}` has {} values for a chain of {} joints",
+                    values.len(),
+                    self.joints.len()
+                ));
+            }
+        }
+        for (index, joint) in self.joints.iter_mut().enumerate() {
+            joint.max_acceleration = acceleration.get(index).copied();
+            joint.max_jerk = jerk.get(index).copied();
+        }
+        Ok(())
     }
 
     /// The chain between two links of a parsed URDF.
@@ -200,6 +250,8 @@ impl Chain {
                         lower: joint.limit.lower,
                         upper: joint.limit.upper,
                         max_velocity: joint.limit.velocity,
+                        max_acceleration: None,
+                        max_jerk: None,
                     });
                     pending = Isometry3::identity();
                 }
@@ -444,7 +496,50 @@ impl Chain {
             }
             solutions.push(q);
         }
+        if times_s.len() == solutions.len() {
+            self.check_dynamics(&solutions, times_s)?;
+        }
         Ok(solutions)
+    }
+
+    /// Joint accelerations and jerks along `path` at `times_s`, by finite differences with
+    /// the arm at rest before the first sample and after the last, against each joint's
+    /// limits (those it has).
+    pub fn check_dynamics(&self, path: &[Vec<f64>], times_s: &[f64]) -> Result<(), Infeasible> {
+        if path.len() < 2 || times_s.len() != path.len() {
+            return Ok(());
+        }
+        for (index, joint) in self.joints.iter().enumerate() {
+            if joint.max_acceleration.is_none() && joint.max_jerk.is_none() {
+                continue;
+            }
+            let derivatives = joint_derivatives(path, times_s, index);
+            for (sample, acceleration, jerk) in derivatives {
+                for (what, order, value, limit) in [
+                    (
+                        "acceleration (rad/s²)",
+                        2,
+                        acceleration,
+                        joint.max_acceleration,
+                    ),
+                    ("jerk (rad/s³)", 3, jerk, joint.max_jerk),
+                ] {
+                    if let (Some(value), Some(limit)) = (value, limit)
+                        && value.abs() > limit
+                    {
+                        return Err(Infeasible::JointTooAbrupt {
+                            sample,
+                            joint: joint.name.clone(),
+                            what,
+                            order,
+                            value: value.abs(),
+                            limit,
+                        });
+                    }
+                }
+            }
+        }
+        Ok(())
     }
 
     /// The joint of `solution` farthest from `measured`, with its distance, radians; `None`
@@ -459,6 +554,47 @@ impl Chain {
             .map(|(joint, (a, b))| (joint.name.clone(), (a - b).abs()))
             .max_by(|a, b| a.1.total_cmp(&b.1))
     }
+}
+
+/// One joint's acceleration at each sample and jerk between samples (attributed to the
+/// later one), from its positions at `times`, at rest before and after. Velocities are
+/// the segments' slopes at their midpoints; the rest before and after are velocities
+/// of zero at the first and last sample.
+fn joint_derivatives(
+    path: &[Vec<f64>],
+    times: &[f64],
+    joint: usize,
+) -> Vec<(usize, Option<f64>, Option<f64>)> {
+    let n = path.len();
+    // (time, velocity), with the rests at both ends.
+    let mut velocities = vec![(times[0], 0.0)];
+    for k in 0..n - 1 {
+        let dt = (times[k + 1] - times[k]).max(1e-9);
+        velocities.push((
+            0.5 * (times[k] + times[k + 1]),
+            (path[k + 1][joint] - path[k][joint]) / dt,
+        ));
+    }
+    velocities.push((times[n - 1], 0.0));
+    // Acceleration between consecutive velocities, at sample k (0..n).
+    let accelerations: Vec<(f64, f64)> = velocities
+        .windows(2)
+        .map(|pair| {
+            let dt = (pair[1].0 - pair[0].0).max(1e-9);
+            (0.5 * (pair[0].0 + pair[1].0), (pair[1].1 - pair[0].1) / dt)
+        })
+        .collect();
+    accelerations
+        .iter()
+        .enumerate()
+        .map(|(sample, &(t, a))| {
+            let jerk = sample.checked_sub(1).map(|previous| {
+                let (t0, a0) = accelerations[previous];
+                (a - a0) / (t - t0).max(1e-9)
+            });
+            (sample.min(n - 1), Some(a), jerk)
+        })
+        .collect()
 }
 
 /// A tiny deterministic generator for IK restarts (no need for a crate here).

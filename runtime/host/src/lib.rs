@@ -12,6 +12,9 @@
 //! - [`robot`]: a [`robot::Robot`] opened from `robot.yaml`: guarded driver, perception,
 //!   kinematics.
 //! - [`rollout`]: one skill alone in a simulator, judged by its `success.rhai`.
+//! - [`supervisor`]: [`supervisor::Supervised`], every driver call on the driver's own
+//!   thread under a deadline, the watchdog, and [`supervisor::Stopper`], which stops a
+//!   motion in progress.
 //! - [`timing`]: timing for untimed trajectories, checked against the joints.
 //! - [`placement`]: where a placing skill lets go, beside what is already there.
 //! - [`executor`]: [`executor::RobotExecutor`], the script executor that moves a robot.
@@ -28,6 +31,7 @@ pub mod placement;
 pub mod plugin;
 pub mod robot;
 pub mod rollout;
+pub mod supervisor;
 pub mod timing;
 
 pub use error::HostError;

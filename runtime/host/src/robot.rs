@@ -7,13 +7,15 @@ use crate::HostError;
 use crate::envelope::{Guarded, SafetyEnvelope};
 use crate::kinematics::Chain;
 use crate::plugin::{Plugin, RemoteDriver, RemotePerception, SearchPath};
+use crate::supervisor::{Deadlines, Stopper, Supervised};
 
 /// An opened robot.
 pub struct Robot {
     /// Its description.
     pub spec: RobotSpec,
-    /// The driver, guarded by the envelope of `spec`.
-    pub driver: Guarded<RemoteDriver>,
+    /// The driver, guarded by the envelope of `spec` (and its kinematics), on its own
+    /// thread under the robot's deadlines.
+    pub driver: Guarded<Supervised<RemoteDriver>>,
     /// Perception, when the robot declares one.
     pub perception: Option<RemotePerception>,
     /// Kinematics, when the robot declares them.
@@ -72,11 +74,28 @@ impl Robot {
             workspace: spec.workspace,
             limits: spec.limits,
         };
+        let supervised =
+            Supervised::new(driver, Deadlines::of(&spec.limits)).map_err(|e| HostError::Call {
+                plugin: driver_use.plugin.clone(),
+                call: "open",
+                error: drom_plugin_sdk::PluginError::failed(format!(
+                    "cannot start the driver's thread: {e}"
+                )),
+            })?;
+        let mut driver = Guarded::new(supervised, envelope);
+        if let Some(chain) = &chain {
+            driver = driver.with_chain(chain.clone());
+        }
         Ok(Robot {
             spec: spec.clone(),
-            driver: Guarded::new(driver, envelope),
+            driver,
             perception,
             chain,
         })
+    }
+
+    /// What stops this robot's motions: hand it to a Ctrl-C handler or a `:stop` command.
+    pub fn stopper(&self) -> Stopper {
+        self.driver.inner().stopper()
     }
 }

@@ -5,7 +5,8 @@
 //! profiles, so the spacing already says where the motion is slow. Timing keeps that:
 //! one uniform step, the smallest at which the fastest segment moves at the nominal
 //! speed, plus a pause wherever the gripper switches so it can close or open. If the
-//! joints would still move too fast, the step grows until they do not.
+//! joints would still move too fast, or accelerate or jerk beyond their limits, the step
+//! grows until they do not.
 
 use drom_core::robot::MotionLimits;
 use drom_core::{Pose, Waypoint};
@@ -65,6 +66,17 @@ pub fn time_waypoints(
             Ok(_) => return Ok(samples),
             Err(Infeasible::JointTooFast { speed, limit, .. }) if stretches < 6 => {
                 step *= 1.1 * speed / limit;
+                stretches += 1;
+            }
+            // Acceleration falls with the square of the stretch, jerk with its cube
+            // (pauses do not stretch, so a few rounds may be needed).
+            Err(Infeasible::JointTooAbrupt {
+                value,
+                limit,
+                order,
+                ..
+            }) if stretches < 6 => {
+                step *= 1.1 * (value / limit).powf(1.0 / f64::from(order));
                 stretches += 1;
             }
             Err(other) => return Err(other),

@@ -207,3 +207,154 @@ fn a_path_whose_first_pose_needs_other_joints_than_the_measured_ones_is_refused(
         "{error}"
     );
 }
+
+/// A 1 cm rise from the Panda's home in `duration` seconds, from rest to rest, as
+/// timing would give it.
+fn rise(robot: &RobotSpec, duration: f64, n: usize) -> (Vec<Pose>, Vec<f64>) {
+    let poses = (0..n)
+        .map(|i| {
+            // Smoothstep: slow at both ends, as demonstrations are.
+            let s = i as f64 / (n - 1) as f64;
+            robot
+                .home
+                .translated([0.0, 0.0, 0.01 * s * s * (3.0 - 2.0 * s)])
+        })
+        .collect();
+    let times = (0..n)
+        .map(|i| duration * i as f64 / (n - 1) as f64)
+        .collect();
+    (poses, times)
+}
+
+#[test]
+fn a_joint_accelerating_past_its_limit_is_refused_and_a_slower_timing_is_not() {
+    let robot = robot("panda");
+    let mut chain = chain(&robot);
+    let home = chain.inverse(&robot.home, &chain.mid_range()).unwrap();
+    let (poses, times) = rise(&robot, 0.1, 6);
+    // No acceleration limit: the speeds alone are fine.
+    chain.limit_dynamics(&[], &[]).unwrap();
+    chain.track(&poses, &times, &home, 0.8).unwrap();
+    chain.limit_dynamics(&[1.0; 7], &[]).unwrap();
+    let error = chain.track(&poses, &times, &home, 0.8).unwrap_err();
+    assert!(
+        matches!(error, Infeasible::JointTooAbrupt { order: 2, .. }),
+        "{error}"
+    );
+    assert!(
+        error.to_string().contains("acceleration (rad/s²)"),
+        "{error}"
+    );
+    // Ten times slower: a hundredth of the acceleration.
+    let slow: Vec<f64> = times.iter().map(|t| 10.0 * t).collect();
+    chain.track(&poses, &slow, &home, 0.8).unwrap();
+}
+
+#[test]
+fn a_joint_jerking_past_its_limit_is_refused() {
+    let robot = robot("panda");
+    let mut chain = chain(&robot);
+    let home = chain.inverse(&robot.home, &chain.mid_range()).unwrap();
+    let (poses, times) = rise(&robot, 0.2, 6);
+    chain.limit_dynamics(&[], &[2.0; 7]).unwrap();
+    // (the chain a robot opens carries the robot file's limits; these replace them)
+    let error = chain.track(&poses, &times, &home, 0.8).unwrap_err();
+    assert!(
+        matches!(error, Infeasible::JointTooAbrupt { order: 3, .. }),
+        "{error}"
+    );
+    assert!(error.to_string().contains("jerk (rad/s³)"), "{error}");
+    // The robot's own (Franka's) limits allow it.
+    let spec = robot.kinematics.as_ref().unwrap();
+    chain
+        .limit_dynamics(&spec.max_acceleration_rad_s2, &spec.max_jerk_rad_s3)
+        .unwrap();
+    chain.track(&poses, &times, &home, 0.8).unwrap();
+}
+
+#[test]
+fn timing_stretches_a_path_until_its_joints_are_within_acceleration_and_jerk() {
+    use drom_core::Waypoint;
+    use drom_host::timing::{TimingOptions, time_waypoints};
+    let robot = robot("panda");
+    let mut chain = chain(&robot);
+    let home = chain.inverse(&robot.home, &chain.mid_range()).unwrap();
+    let (poses, _) = rise(&robot, 1.0, 6);
+    let waypoints: Vec<Waypoint> = poses.iter().map(|p| Waypoint::from_pose(p, -1.0)).collect();
+    let options = TimingOptions::default();
+    chain.limit_dynamics(&[], &[]).unwrap();
+    let free = time_waypoints(&waypoints, &robot.limits, Some((&chain, &home)), &options).unwrap();
+    chain.limit_dynamics(&[0.5; 7], &[5.0; 7]).unwrap();
+    let limited =
+        time_waypoints(&waypoints, &robot.limits, Some((&chain, &home)), &options).unwrap();
+    let duration = |samples: &[[f64; 9]]| samples.last().unwrap()[0];
+    assert!(
+        duration(&limited) > 1.5 * duration(&free),
+        "{} s vs {} s",
+        duration(&limited),
+        duration(&free)
+    );
+    let times: Vec<f64> = limited.iter().map(|s| s[0]).collect();
+    chain.track(&poses, &times, &home, 0.8).unwrap();
+    // The Panda file names its limits, and the chain a robot opens carries them.
+    let spec = robot.kinematics.as_ref().unwrap();
+    assert_eq!(spec.max_acceleration_rad_s2.len(), 7);
+    assert_eq!(spec.max_jerk_rad_s3[1], 3750.0);
+    let loaded = Chain::load(spec).unwrap();
+    assert_eq!(loaded.joints[1].max_acceleration, Some(7.5));
+}
+
+#[test]
+fn joint_limits_of_the_wrong_length_are_named() {
+    let robot = robot("crx25ia");
+    let mut chain = chain(&robot);
+    let error = chain.limit_dynamics(&[1.0; 7], &[]).unwrap_err();
+    assert!(
+        error.contains("`limits.joint_acceleration_rad_s2` has 7 values for a chain of 6 joints"),
+        "{error}"
+    );
+}
+
+#[test]
+fn the_envelope_refuses_a_trajectory_too_abrupt_for_the_joints_before_the_driver() {
+    use drom_host::envelope::{Guarded, SafetyEnvelope};
+    use drom_plugin_sdk::testing::FakeDriver;
+    use drom_plugin_sdk::{Driver, Flow};
+    let robot = robot("panda");
+    let mut chain = chain(&robot);
+    let home = chain.inverse(&robot.home, &chain.mid_range()).unwrap();
+    chain.limit_dynamics(&[1.0; 7], &[]).unwrap();
+    let (position, orientation) = (robot.home.position, robot.home.orientation);
+    let q = orientation.quaternion();
+    let mut fake = FakeDriver::at([position.x, position.y, position.z, q.i, q.j, q.k, q.w]);
+    fake.state.joints = home.clone();
+    let executed = fake.executed.clone();
+    let envelope = SafetyEnvelope {
+        workspace: robot.workspace,
+        limits: robot.limits,
+    };
+    let mut guarded = Guarded::new(fake, envelope).with_chain(chain);
+    let trajectory = |duration: f64| {
+        let (poses, times) = rise(&robot, duration, 6);
+        let samples = poses
+            .iter()
+            .zip(&times)
+            .map(|(pose, &t)| {
+                let (p, q) = (pose.position, pose.orientation.quaternion());
+                [t, p.x, p.y, p.z, q.i, q.j, q.k, q.w, -1.0]
+            })
+            .collect();
+        envelope.admit(samples).unwrap()
+    };
+    // Within the TCP speed limit (0.1 m/s at most), beyond the joints' acceleration.
+    let error = guarded
+        .execute(&trajectory(0.15), &mut |_| Flow::Continue)
+        .unwrap_err();
+    assert!(error.to_string().contains("(joints)"), "{error}");
+    assert!(error.to_string().contains("acceleration"), "{error}");
+    assert!(executed.lock().unwrap().is_empty());
+    guarded
+        .execute(&trajectory(3.0), &mut |_| Flow::Continue)
+        .unwrap();
+    assert_eq!(executed.lock().unwrap().len(), 1);
+}

@@ -196,3 +196,72 @@ fn a_library_that_is_not_a_plugin_is_refused() {
     assert!(matches!(error, HostError::Load { .. }), "{error}");
     std::fs::remove_file(garbage).unwrap();
 }
+
+#[test]
+fn the_host_stops_a_plugin_motion_that_overruns_and_gives_up_on_one_that_hangs() {
+    use std::time::{Duration, Instant};
+
+    use drom_host::supervisor::{Deadlines, Supervised};
+    let plugin = load("example").unwrap();
+    let deadlines = Deadlines {
+        motion_factor: 1.0,
+        motion_slack: Duration::from_millis(100),
+        call_timeout: Duration::from_secs(5),
+        stop_grace: Duration::from_millis(300),
+    };
+    // Three times slower than planned: the watchdog ends it, then calls `stop`.
+    let slow = plugin
+        .open_driver(&json!({"robot": "panda", "time_scale": 3.0}))
+        .unwrap();
+    let mut slow = Supervised::new(slow, deadlines).unwrap();
+    let error = slow
+        .execute(&line(0.3, 4), &mut |_| Flow::Continue)
+        .unwrap_err();
+    assert!(error.message.starts_with("watchdog:"), "{error}");
+    assert!(
+        error.message.contains("cancelled at"),
+        "the plugin saw the cancel: {error}"
+    );
+    assert_eq!(slow.query(&json!({"stops": true})).unwrap()["stops"], 1);
+    // A stop request mid-motion, from another thread.
+    let generous = Deadlines {
+        motion_factor: 10.0,
+        ..deadlines
+    };
+    let mut patient = Supervised::new(
+        plugin
+            .open_driver(&json!({"robot": "panda", "time_scale": 1.0}))
+            .unwrap(),
+        generous,
+    )
+    .unwrap();
+    let patient_stopper = patient.stopper();
+    let asker_patient = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(150));
+        patient_stopper.request("test");
+    });
+    let error = patient
+        .execute(&line(2.0, 4), &mut |_| Flow::Continue)
+        .unwrap_err();
+    asker_patient.join().unwrap();
+    assert_eq!(error.kind, ErrorKind::Cancelled, "{error}");
+    assert!(error.message.starts_with("stopped (test)"), "{error}");
+    assert_eq!(patient.query(&json!({"stops": true})).unwrap()["stops"], 1);
+    // A controller that stops answering: the host answers within the grace, and does not
+    // call the driver again.
+    let hung = plugin
+        .open_driver(&json!({"robot": "panda", "hang_once_s": 3.0}))
+        .unwrap();
+    let mut hung = Supervised::new(hung, deadlines).unwrap();
+    let started = Instant::now();
+    let error = hung
+        .execute(&line(0.2, 4), &mut |_| Flow::Continue)
+        .unwrap_err();
+    assert!(
+        started.elapsed() < Duration::from_secs(2),
+        "the host waited it out"
+    );
+    assert!(error.message.contains("treated as hung"), "{error}");
+    let error = hung.state().unwrap_err();
+    assert!(error.message.contains("reconnect the robot"), "{error}");
+}

@@ -15,6 +15,7 @@ use drom_core::SceneFile;
 use drom_diffusion::EpochRecord;
 use drom_host::executor::{CandidateSource, Observer};
 use drom_host::robot::Robot;
+use drom_host::supervisor::Stopper;
 use drom_language::{ConformalOptions, Encoder};
 use drom_script::{Script, ScriptHost};
 use serde::Serialize;
@@ -307,6 +308,13 @@ pub enum Command {
     Run(ScriptReport),
     /// `:train`.
     Train(TrainingStarted),
+    /// `:stop`.
+    Stop {
+        /// Whether a robot is attached.
+        robot: bool,
+        /// Whether a request was running on it.
+        running: bool,
+    },
 }
 
 /// One skill as `:skills` lists it.
@@ -361,6 +369,8 @@ script, checked and dry-run. Commands:
                  on, the training under way
   :reload        rebuild from disk now (the watcher does this on every save)
   :run SCRIPT    check and dry-run a rhai script
+  :stop          stop the robot's motion and the rest of its request (Ctrl-C does too);
+                 typed while a request runs, it is answered at once
   :train         fine-tune the checkpoint on the skills it does not know, in the background
                  (a new skill starts this by itself unless --no-train); requests calling
                  them say \"being learned\" with the time left until the checkpoint is swapped
@@ -381,6 +391,8 @@ pub struct Session {
     training: Arc<Mutex<Option<FineTune>>>,
     sink: Arc<dyn EventSink>,
     robot: Option<Mutex<Attached>>,
+    /// Stops the attached robot's motion; outside the lock a running request holds.
+    stopper: Option<Stopper>,
 }
 
 /// A robot a session drives, with the model its candidates come from.
@@ -430,6 +442,7 @@ impl Session {
             &config.router,
             &config.home,
         )?;
+        let mut stopper = None;
         let robot = match robot {
             Some(attachment) => {
                 let spec = first
@@ -444,8 +457,10 @@ impl Session {
                             config.robots_dir.display()
                         ))
                     })?;
+                let opened = crate::open_robot(spec)?;
+                stopper = Some(opened.stopper());
                 Some(Mutex::new(Attached {
-                    robot: Some(crate::open_robot(spec)?),
+                    robot: Some(opened),
                     id: attachment.id,
                     source: None,
                     recorder: attachment.recorder,
@@ -472,8 +487,26 @@ impl Session {
             training: Arc::new(Mutex::new(None)),
             sink,
             robot,
+            stopper,
         };
         Ok((Arc::new(session), ready))
+    }
+
+    /// Stops the attached robot's motion in progress and the rest of its request; the next
+    /// request moves again. `false` when no robot is attached.
+    pub fn stop_motion(&self, why: &str) -> bool {
+        match &self.stopper {
+            Some(stopper) => {
+                stopper.request(why);
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// What stops the attached robot (for a Ctrl-C handler), when one is attached.
+    pub fn stopper(&self) -> Option<Stopper> {
+        self.stopper.clone()
     }
 
     /// The folders a watcher should watch: skills, scripts and robots, those that exist.
@@ -722,6 +755,16 @@ impl Session {
             }))),
             "run" if rest.is_empty() => Err(SessionError::Io(":run needs a script path".into())),
             "run" => Ok(Command::Run(self.run_script(generation, Path::new(rest)))),
+            "stop" => {
+                let running = self
+                    .robot
+                    .as_ref()
+                    .is_some_and(|attached| attached.try_lock().is_err());
+                Ok(Command::Stop {
+                    robot: self.stop_motion(":stop"),
+                    running,
+                })
+            }
             "train" => Ok(Command::Train(
                 self.start_training(self.snapshot(), "command")?,
             )),
@@ -910,6 +953,10 @@ impl Session {
                 .candidate_source(10)
             }
         };
+        // A stop asked for during an earlier request ends with it.
+        if let Some(stopper) = &self.stopper {
+            stopper.clear();
+        }
         let robot = attached.robot.take().ok_or_else(|| {
             SessionError::Robot(format!(
                 "robot `{}` was lost by an earlier request",
