@@ -122,6 +122,31 @@ pub struct RobotExecutor {
 }
 
 /// A move's report, refused as `doing` when it failed or the arm touched anything.
+/// Closed, for a skill that starts with an empty hand and the fingers closed in most of
+/// its demonstrations (a button is pressed with them closed). Never open: the hand may
+/// hold something whatever the skill requires (a script can call a pick twice), and
+/// opening would drop it.
+fn starting_gripper(skill: &Skill) -> Option<f64> {
+    let hand_empty = skill
+        .spec
+        .requires
+        .iter()
+        .any(|literal| !literal.negated && literal.predicate == "hand_empty");
+    if !hand_empty || skill.demos.is_empty() {
+        return None;
+    }
+    let closed = skill
+        .demos
+        .iter()
+        .filter(|demo| {
+            demo.samples
+                .first()
+                .is_some_and(|sample| sample.gripper > 0.0)
+        })
+        .count();
+    (2 * closed > skill.demos.len()).then_some(1.0)
+}
+
 fn clear_of_collisions(
     report: Result<drom_plugin_sdk::ExecutionReport, String>,
     doing: &str,
@@ -406,6 +431,29 @@ impl RobotExecutor {
         )))
     }
 
+    /// Closes the gripper where the arm is, at rest, when `wanted` ([`starting_gripper`]).
+    fn ready_gripper(&mut self, wanted: Option<f64>, id: &str) -> Result<String, String> {
+        let Some(wanted) = wanted else {
+            return Ok(String::new());
+        };
+        if (wanted > 0.0) == (self.gripper > 0.0) {
+            return Ok(String::new());
+        }
+        let here = pose_of(&self.state);
+        let waypoints = [
+            Waypoint::from_pose(&here, self.gripper),
+            Waypoint::from_pose(&here, wanted),
+            Waypoint::from_pose(&here, wanted),
+        ];
+        let report = self.send(&waypoints);
+        clear_of_collisions(report, &format!("readying the gripper for `{id}`"))?;
+        self.gripper = wanted;
+        Ok(format!(
+            "{} the gripper first, as the skill's demonstrations start; ",
+            if wanted > 0.0 { "closed" } else { "opened" }
+        ))
+    }
+
     /// A straight Cartesian move from the current pose, gripper unchanged, timed within the
     /// robot's limits.
     fn move_to(&mut self, to: &Pose) -> Result<drom_plugin_sdk::ExecutionReport, String> {
@@ -524,11 +572,15 @@ impl RobotExecutor {
             None => scene,
         };
         let start_in_anchor = skill.spec.augmentation.start.frame == StartFrame::Anchor;
+        let start_gripper = starting_gripper(skill);
         let nearest = skill.nearest_start(&objects, &here);
         let central = skill.central_start(&objects, &here);
         let approach = self.approach(&call.skill, nearest.zip(central), start_in_anchor)?;
         let (start, grasp_offset, approach) = match approach {
-            Approach::FromHere(detail) => (pose_of(&self.state), None, detail),
+            Approach::FromHere(detail) => {
+                let readied = self.ready_gripper(start_gripper, &call.skill)?;
+                (pose_of(&self.state), None, format!("{detail}{readied}"))
+            }
             Approach::Regrip {
                 nominal,
                 grasp_offset,
