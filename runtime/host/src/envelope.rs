@@ -327,18 +327,9 @@ fn check_joints(
         &measured.joints,
         limits.joint_speed_fraction,
     )?;
-    match path
-        .first()
-        .and_then(|first| chain.farthest_joint(first, &measured.joints))
-    {
-        Some((joint, off)) if off > limits.start_joint_tolerance_rad => {
-            Err(Infeasible::AwayFromStart {
-                joint,
-                degrees: off.to_degrees(),
-                tolerance_deg: limits.start_joint_tolerance_rad.to_degrees(),
-            })
-        }
-        _ => Ok(()),
+    match path.first() {
+        Some(first) => crate::timing::near_measured_joints(chain, first, &measured.joints, limits),
+        None => Ok(()),
     }
 }
 

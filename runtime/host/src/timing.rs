@@ -110,7 +110,18 @@ fn check_start_joints(
     let Ok(solution) = chain.inverse(&first, seed) else {
         return Ok(());
     };
-    match chain.farthest_joint(&solution, seed) {
+    near_measured_joints(chain, &solution, seed, limits)
+}
+
+/// Refuses a first solution beyond the robot's joint start tolerance of the measured
+/// joints: the arm would jump to another branch.
+pub(crate) fn near_measured_joints(
+    chain: &Chain,
+    solution: &[f64],
+    measured: &[f64],
+    limits: &MotionLimits,
+) -> Result<(), Infeasible> {
+    match chain.farthest_joint(solution, measured) {
         Some((joint, off)) if off > limits.start_joint_tolerance_rad => {
             Err(Infeasible::AwayFromStart {
                 joint,
