@@ -1,6 +1,6 @@
 //! `drom run SCRIPT --robot crx25ia` end to end against the emulated FANUC controller: the
 //! shipped model proposes, the host checks and streams RMI instructions, the emulated arm
-//! moves, and the run's outcome is reported.
+//! moves (a button press, then a pick), and the run's outcome is reported.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 mod common;
@@ -49,11 +49,15 @@ fn a_script_runs_on_the_emulated_crx_through_the_fanuc_driver() {
         .replace("settle_s: 0.5", "settle_s: 0.1");
     assert!(yaml.contains("port:"), "the driver section moved: {yaml}");
     let yaml = format!(
-        "{yaml}perception:\n  plugin: example\n  config:\n    objects: [{{id: button, type: button, pose: [0.55, 0.40, 0.02, 0.0]}}]\n"
+        "{yaml}perception:\n  plugin: example\n  config:\n    objects: [{{id: button, type: button, pose: [0.55, 0.40, 0.02, 0.0]}}, {{id: battery, type: battery, pose: [0.40, 0.35, 0.02, 10.0]}}]\n"
     );
     std::fs::write(&yaml_path, yaml).unwrap();
     let script = dir.path().join("press.rhai");
-    std::fs::write(&script, "// Press the lab's button.\nbutton();\n").unwrap();
+    std::fs::write(
+        &script,
+        "// Press the lab's button, then pick up the battery.\nbutton();\npick_battery();\n",
+    )
+    .unwrap();
 
     let mut run = Command::new(env!("CARGO_BIN_EXE_drom"));
     run.arg("--skills")
@@ -81,9 +85,24 @@ fn a_script_runs_on_the_emulated_crx_through_the_fanuc_driver() {
     assert!(detail.contains("candidate"), "{report}\n{stderr}");
     assert_eq!(report["ok"], true, "{report}\n{stderr}");
     // The button is pressed with the fingers closed, as its demonstrations are: the
-    // driver wrote the gripper's close outputs before the motion.
+    // driver wrote the gripper's close outputs before the motion. The pick after it
+    // starts open (the press left the hand empty), and closes on the battery.
     assert!(detail.starts_with("closed the gripper first"), "{report}");
-    assert_eq!(emulator.outputs(), [(1, true), (2, false)], "{report}");
+    let pick = &report["calls"][1];
+    assert_eq!(pick["call"], "pick_battery()", "{report}");
+    assert!(
+        pick["detail"]
+            .as_str()
+            .unwrap()
+            .contains("opened the gripper first"),
+        "{report}"
+    );
+    let (close, open) = ((1, true), (1, false));
+    assert_eq!(
+        emulator.outputs(),
+        [close, (2, false), open, (2, true), close, (2, false)],
+        "{report}"
+    );
     let motions = emulator
         .packets()
         .iter()

@@ -104,6 +104,9 @@ pub struct RobotExecutor {
     /// The gripper as last commanded, −1 open / +1 closed. The driver's measured opening
     /// cannot stand in for it: fingers closed on a 5 cm cube are still half open.
     gripper: f64,
+    /// Whether the hand is known to be empty: the gripper open at the start, or the
+    /// last call's skill leaves it empty by its own semantics ([`leaves_hand_empty`]).
+    hand_known_empty: bool,
     scene: Scene,
     /// Whether the driver is a simulator (success checks and pictures), asked once.
     simulated: bool,
@@ -122,10 +125,9 @@ pub struct RobotExecutor {
 }
 
 /// A move's report, refused as `doing` when it failed or the arm touched anything.
-/// Closed, for a skill that starts with an empty hand and the fingers closed in most of
-/// its demonstrations (a button is pressed with them closed). Never open: the hand may
-/// hold something whatever the skill requires (a script can call a pick twice), and
-/// opening would drop it.
+/// The gripper a skill that starts with an empty hand starts with: as most of its
+/// demonstrations do (a button is pressed with the fingers closed, a pick starts open).
+/// `None` for a skill that may start holding something.
 fn starting_gripper(skill: &Skill) -> Option<f64> {
     let hand_empty = skill
         .spec
@@ -144,7 +146,24 @@ fn starting_gripper(skill: &Skill) -> Option<f64> {
                 .is_some_and(|sample| sample.gripper > 0.0)
         })
         .count();
-    (2 * closed > skill.demos.len()).then_some(1.0)
+    Some(if 2 * closed > skill.demos.len() {
+        1.0
+    } else {
+        -1.0
+    })
+}
+
+/// Whether a completed call of `skill` leaves the hand empty, by the skill's own
+/// semantics: `hand_empty` among its effects, or required and not undone by them (a
+/// button press).
+fn leaves_hand_empty(skill: &Skill) -> bool {
+    let has = |literals: &[drom_core::semantics::Literal], negated: bool| {
+        literals
+            .iter()
+            .any(|literal| literal.predicate == "hand_empty" && literal.negated == negated)
+    };
+    has(&skill.spec.effects, false)
+        || (has(&skill.spec.requires, false) && !has(&skill.spec.effects, true))
 }
 
 fn clear_of_collisions(
@@ -227,6 +246,7 @@ impl RobotExecutor {
             timing: TimingOptions::default(),
             state,
             gripper,
+            hand_known_empty: gripper < 0.0,
             scene,
             simulated,
             draws: DEFAULT_DRAWS,
@@ -431,12 +451,14 @@ impl RobotExecutor {
         )))
     }
 
-    /// Closes the gripper where the arm is, at rest, when `wanted` ([`starting_gripper`]).
+    /// Switches the gripper to `wanted` ([`starting_gripper`]) where the arm is, at rest.
+    /// It is opened only when the hand is known to be empty: a script may call a pick
+    /// while something is held, and opening would drop it.
     fn ready_gripper(&mut self, wanted: Option<f64>, id: &str) -> Result<String, String> {
         let Some(wanted) = wanted else {
             return Ok(String::new());
         };
-        if (wanted > 0.0) == (self.gripper > 0.0) {
+        if (wanted > 0.0) == (self.gripper > 0.0) || (wanted < 0.0 && !self.hand_known_empty) {
             return Ok(String::new());
         }
         let here = pose_of(&self.state);
@@ -573,6 +595,7 @@ impl RobotExecutor {
         };
         let start_in_anchor = skill.spec.augmentation.start.frame == StartFrame::Anchor;
         let start_gripper = starting_gripper(skill);
+        let empties_hand = leaves_hand_empty(skill);
         let nearest = skill.nearest_start(&objects, &here);
         let central = skill.central_start(&objects, &here);
         let approach = self.approach(&call.skill, nearest.zip(central), start_in_anchor)?;
@@ -660,7 +683,9 @@ impl RobotExecutor {
             ids.insert("held".to_string(), held.to_string());
         }
         let start_joints = self.state.joints.clone();
+        self.hand_known_empty = false;
         let report = self.run_on_driver(&trajectory)?;
+        self.hand_known_empty = empties_hand;
         if let Some(last) = trajectory.samples().last() {
             self.gripper = if last[8] > 0.0 { 1.0 } else { -1.0 };
         }
@@ -777,5 +802,40 @@ impl Executor for RobotExecutor {
 
     fn scene(&self) -> Scene {
         self.scene.clone()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::path::PathBuf;
+
+    use super::*;
+
+    fn bundled(id: &str) -> Skill {
+        let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
+        let robots = drom_core::robot::load_robots(&root.join("robots"));
+        drom_core::skill::load_skill(&root.join("skills").join(id), &robots).unwrap()
+    }
+
+    #[test]
+    fn a_hand_empty_skill_starts_with_the_gripper_its_demonstrations_start_with() {
+        assert_eq!(starting_gripper(&bundled("button")), Some(1.0));
+        assert_eq!(starting_gripper(&bundled("pick_cube")), Some(-1.0));
+        // A skill that starts holding something is never switched.
+        assert_eq!(starting_gripper(&bundled("stack_cube")), None);
+        assert_eq!(starting_gripper(&bundled("pour_liquid")), None);
+    }
+
+    #[test]
+    fn a_skill_leaves_the_hand_empty_only_when_its_own_semantics_say_so() {
+        // Required and not undone: a button press holds nothing after it.
+        assert!(leaves_hand_empty(&bundled("button")));
+        // Said by its effects: a stack lets go.
+        assert!(leaves_hand_empty(&bundled("stack_cube")));
+        // Undone by its effects: a pick holds its object.
+        assert!(!leaves_hand_empty(&bundled("pick_cube")));
+        assert!(!leaves_hand_empty(&bundled("grab_handle")));
+        // No word on the hand: not known to be empty.
+        assert!(!leaves_hand_empty(&bundled("stir")));
     }
 }
