@@ -5,11 +5,12 @@
 //! `cargo bench -p drom-plugin-fanuc --bench stop_latency`
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::path::PathBuf;
+#[path = "../tests/common/mod.rs"]
+mod common;
+
 use std::time::Duration;
 
-use drom_core::robot::{PluginUse, load_robot};
-use drom_fanuc_emulator::{Emulator, Options};
+use drom_core::robot::PluginUse;
 use drom_host::plugin::SearchPath;
 use drom_host::robot::Robot;
 use drom_plugin_sdk::{Driver, Flow};
@@ -20,7 +21,6 @@ fn main() {
         .ok()
         .and_then(|v| v.parse().ok())
         .unwrap_or(100);
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../..");
     let status = std::process::Command::new(env!("CARGO"))
         .args(["build", "--release", "--quiet", "-p", "drom-plugin-fanuc"])
         .status()
@@ -28,8 +28,8 @@ fn main() {
     assert!(status.success());
     let exe = std::env::current_exe().unwrap();
     let search = SearchPath(vec![exe.parent().unwrap().parent().unwrap().to_path_buf()]);
-    let mut spec = load_robot(&root.join("robots/crx25ia/robot.yaml")).unwrap();
-    let emulator = Emulator::start(&spec, Options::for_robot(&spec)).unwrap();
+    let mut spec = common::crx();
+    let emulator = common::emulator();
     spec.driver = Some(PluginUse {
         plugin: "fanuc".to_string(),
         config: serde_yaml::to_value(json!({

@@ -282,6 +282,10 @@ pub struct Fanuc {
     rmi: Rmi,
     gripper_closed: bool,
     opened: Instant,
+    /// Nothing is buffered and the arm is still: after connecting, a completed motion or
+    /// a halt. A stop then has nothing to do (the host stops after every cancel, which
+    /// the driver has already halted).
+    at_rest: bool,
 }
 
 impl Open for Fanuc {
@@ -302,6 +306,7 @@ impl Open for Fanuc {
             rmi,
             gripper_closed: false,
             opened: Instant::now(),
+            at_rest: true,
         };
         driver.prepare()?;
         Ok(driver)
@@ -406,7 +411,9 @@ impl Fanuc {
         self.rmi
             .command(json!({"Command": "FRC_Abort"}))
             .map_err(rmi_error)?;
-        self.initialize()
+        self.initialize()?;
+        self.at_rest = true;
+        Ok(())
     }
 
     fn read_tcp(&mut self) -> Result<([f64; 7], Value), PluginError> {
@@ -501,6 +508,7 @@ impl Fanuc {
                     self.rmi
                         .instruction(packet)
                         .map_err(|e| Interrupted::Failed(rmi_error(e)))?;
+                    self.at_rest = false;
                     run.in_flight.push_back((*t_end, fine.then_some(*tcp)));
                 }
                 Step::Grip { close } => {
@@ -643,12 +651,15 @@ impl Driver for Fanuc {
         let followed = self.follow(&steps, &configuration, &mut run);
         let max_error_m = run.max_error_m;
         match followed {
-            Ok(()) => Ok(ExecutionReport {
-                duration_s: started.elapsed().as_secs_f64(),
-                max_tracking_error_m: max_error_m,
-                end: self.state()?,
-                collisions: Vec::new(),
-            }),
+            Ok(()) => {
+                self.at_rest = true;
+                Ok(ExecutionReport {
+                    duration_s: started.elapsed().as_secs_f64(),
+                    max_tracking_error_m: max_error_m,
+                    end: self.state()?,
+                    collisions: Vec::new(),
+                })
+            }
             Err(Interrupted::Cancelled(after_s)) => {
                 self.halt()?;
                 Err(PluginError::cancelled(format!(
@@ -667,6 +678,9 @@ impl Driver for Fanuc {
     }
 
     fn stop(&mut self) -> Result<(), PluginError> {
+        if self.at_rest {
+            return Ok(());
+        }
         self.halt()
     }
 }

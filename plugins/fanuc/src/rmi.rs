@@ -397,11 +397,6 @@ impl Rmi {
         Ok(sequence)
     }
 
-    /// Instructions sent and not completed.
-    pub fn in_flight(&self) -> usize {
-        self.pending.len()
-    }
-
     /// Waits at most `wait` for the oldest instruction in flight to complete; its
     /// sequence id, or `None` when it has not yet.
     pub fn next_completion(&mut self, wait: Duration) -> Result<Option<u32>, RmiError> {

@@ -2,31 +2,15 @@
 //! outputs, stop, and each injected fault.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::path::PathBuf;
+mod common;
+
 use std::time::{Duration, Instant};
 
-use drom_core::robot::{RobotSpec, load_robot};
-use drom_fanuc_emulator::{Emulator, Fault, Options, codes};
+use common::{crx, emulator};
+use drom_fanuc_emulator::{Emulator, Fault, codes};
 use drom_plugin_fanuc::Fanuc;
 use drom_plugin_sdk::{Driver, ErrorKind, Flow, Open, TimedTrajectory};
 use serde_json::{Value, json};
-
-fn root() -> PathBuf {
-    PathBuf::from(
-        &*std::env::var("CARGO_MANIFEST_DIR")
-            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
-    )
-    .join("../..")
-}
-
-fn crx() -> RobotSpec {
-    load_robot(&root().join("robots/crx25ia/robot.yaml")).unwrap()
-}
-
-fn emulator() -> Emulator {
-    let spec = crx();
-    Emulator::start(&spec, Options::for_robot(&spec)).unwrap()
-}
 
 fn config(emulator: &Emulator) -> Value {
     json!({

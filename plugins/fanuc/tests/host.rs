@@ -4,24 +4,18 @@
 //! running.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
-use std::path::PathBuf;
+mod common;
+
 use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
-use drom_core::robot::{PluginUse, RobotSpec, load_robot};
-use drom_fanuc_emulator::{Emulator, Fault, Options};
+use common::{crx, emulator};
+use drom_core::robot::{PluginUse, RobotSpec};
+use drom_fanuc_emulator::{Emulator, Fault};
 use drom_host::plugin::SearchPath;
 use drom_host::robot::Robot;
 use drom_plugin_sdk::{Driver, ErrorKind, Flow, TimedTrajectory};
 use serde_json::{Value, json};
-
-fn root() -> PathBuf {
-    PathBuf::from(
-        &*std::env::var("CARGO_MANIFEST_DIR")
-            .unwrap_or_else(|_| env!("CARGO_MANIFEST_DIR").to_owned()),
-    )
-    .join("../..")
-}
 
 /// `cargo test` does not build cdylibs; build (or find fresh) the plugin once.
 fn search() -> &'static SearchPath {
@@ -39,7 +33,7 @@ fn search() -> &'static SearchPath {
 
 /// The CRX-25iA with its driver pointed at `emulator`.
 fn crx_at(emulator: &Emulator) -> RobotSpec {
-    let mut spec = load_robot(&root().join("robots/crx25ia/robot.yaml")).unwrap();
+    let mut spec = crx();
     let config = json!({
         "address": emulator.address().ip().to_string(),
         "port": emulator.address().port(),
@@ -54,8 +48,7 @@ fn crx_at(emulator: &Emulator) -> RobotSpec {
 }
 
 fn start() -> (Emulator, Robot) {
-    let spec = load_robot(&root().join("robots/crx25ia/robot.yaml")).unwrap();
-    let emulator = Emulator::start(&spec, Options::for_robot(&spec)).unwrap();
+    let emulator = emulator();
     let robot = Robot::open(&crx_at(&emulator), search()).unwrap();
     (emulator, robot)
 }
